@@ -1,0 +1,232 @@
+"""The online MRF occupancy mapper: raw log-odds L (eq. 5) and filtered F (eq. 19).
+
+Per scan with update D (sensor_model): L += D and F += v_n (*) D, both only over the
+scan's bounding box (dilated by the kernel radius for F). With clamping, the change
+actually applied to L is what is filtered, so F == v_n (*) L holds at all times.
+
+Known cells: raw known = observed by at least one scan; filtered known = an observed cell
+within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
+refreshed only where a scan changed them, so publishing is a copy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
+from .filtering import dilate_known, filter_map, filter_update
+from .grid import CellBox, GrowingGrid, Layer, MapCapacityError
+from .kernel import make_kernel
+from .scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected, validate_pose, validate_scan
+from .sensor_model import ScanUpdate, SensorModel, beam_ends, rasterize
+
+LAYERS = {
+    "raw": Layer(np.float32, 0.0),  # L, log-odds
+    "filtered": Layer(np.float32, 0.0),  # F = v_n (*) L, log-odds
+    "observed": Layer(np.bool_, False),  # raw known
+    "filtered_known": Layer(np.bool_, False),
+    "raw_values": Layer(np.int8, -1),  # OccupancyGrid values of L
+    "filtered_values": Layer(np.int8, -1),  # OccupancyGrid values of F
+}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Which kernel v_n: ``paper`` (n_v = size) or ``exact`` (cut at 1 - exact_eps mass)."""
+
+    mode: str = "paper"
+    size: int = 3
+    sigma2: float = 0.25
+    exact_eps: float = 1e-3
+
+    def kernel(self) -> np.ndarray:
+        return make_kernel(self.mode, self.size, self.sigma2, self.exact_eps)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """How log-odds become OccupancyGrid values (see conversions)."""
+
+    mode: str = "trinary"
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.mode not in OUTPUT_MODES:
+            raise ValueError(f"output mode must be one of {OUTPUT_MODES}, got {self.mode!r}")
+        validate_thresholds(self.occupied_thresh, self.free_thresh)
+
+
+@dataclass(frozen=True)
+class MapperConfig:
+    """Everything that shapes the maps. Resolution in metres per cell."""
+
+    resolution: float = 0.05
+    sensor: SensorModel = field(default_factory=SensorModel)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    clamp: bool = False
+    clamp_min: float = -2.0
+    clamp_max: float = 3.5
+    max_cells: int = 100_000_000
+    grow_chunk: int = 64
+
+    def __post_init__(self) -> None:
+        if self.clamp and not self.clamp_min < 0.0 < self.clamp_max:
+            raise ValueError(f"need clamp_min < 0 < clamp_max, got {self.clamp_min}, {self.clamp_max}")
+
+
+@dataclass(frozen=True)
+class InsertResult:
+    """What one integrated scan did: cells it observed and the box of cells it changed."""
+
+    observed_cells: int
+    changed: CellBox | None
+
+
+class OnlineMapper:
+    """Raw and MRF-filtered occupancy maps, updated one scan at a time."""
+
+    def __init__(self, config: MapperConfig | None = None):
+        self.config = config or MapperConfig()
+        self.grid = GrowingGrid(self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk)
+        self.kernel = self.config.filter.kernel()
+        self.revision = 0  # incremented whenever any cell value may have changed
+
+    # -- geometry -------------------------------------------------------------------
+    @property
+    def resolution(self) -> float:
+        return self.grid.resolution
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """World (x, y) in metres of the lower-left corner of cell [0, 0]."""
+        return self.grid.origin
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows along y, cols along x)."""
+        return self.grid.shape
+
+    @property
+    def radius(self) -> int:
+        return self.kernel.shape[0] // 2
+
+    # -- layers ---------------------------------------------------------------------
+    @property
+    def raw(self) -> np.ndarray:
+        return self.grid["raw"]
+
+    @property
+    def filtered(self) -> np.ndarray:
+        return self.grid["filtered"]
+
+    @property
+    def observed(self) -> np.ndarray:
+        return self.grid["observed"]
+
+    @property
+    def filtered_known(self) -> np.ndarray:
+        return self.grid["filtered_known"]
+
+    @property
+    def raw_values(self) -> np.ndarray:
+        """OccupancyGrid values (int8) of the raw map, row 0 = lowest y."""
+        return self.grid["raw_values"]
+
+    @property
+    def filtered_values(self) -> np.ndarray:
+        """OccupancyGrid values (int8) of the filtered map, row 0 = lowest y."""
+        return self.grid["filtered_values"]
+
+    # -- updates --------------------------------------------------------------------
+    def insert_scan(self, scan: LaserScan, laser_pose: Pose2D) -> InsertResult:
+        """Integrate one scan taken from ``laser_pose`` (the laser in the map frame).
+
+        Raises ScanRejected, leaving both maps unchanged, for a bad scan or pose or a scan
+        that would grow the map past max_cells.
+        """
+        validate_scan(scan)
+        validate_pose(laser_pose)
+        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution)
+        if beams.count == 0:
+            return InsertResult(0, None)
+        try:
+            self.grid.ensure(beams.box.dilated(self.radius))
+        except MapCapacityError as error:
+            raise ScanRejected(MAP_TOO_LARGE, str(error)) from None
+        return self.apply_update(rasterize(beams, self.config.sensor))
+
+    def apply_update(self, update: ScanUpdate) -> InsertResult:
+        """Add one update D to L and v_n (*) D to F (the grid must already hold it)."""
+        rows, cols = self.grid.slices(update.box)
+        raw = self.raw[rows, cols]
+        if self.config.clamp:
+            clamped = np.clip(raw + update.delta, self.config.clamp_min, self.config.clamp_max)
+            applied = clamped - raw
+            raw[...] = clamped
+        else:
+            applied = update.delta
+            raw += applied
+        self.observed[rows, cols] |= update.observed
+        wide = update.box.dilated(self.radius)
+        wide_rows, wide_cols = self.grid.slices(wide)
+        self.filtered[wide_rows, wide_cols] += filter_update(applied, self.kernel)
+        self.filtered_known[wide_rows, wide_cols] |= dilate_known(update.observed, self.radius, pad=True)
+        self._refresh_values(wide)
+        self.revision += 1
+        return InsertResult(int(np.count_nonzero(update.observed)), wide)
+
+    def set_filter(self, filter_config: FilterConfig) -> None:
+        """Use another kernel: F is recomputed from L in one pass (F == v_n (*) L).
+
+        Raises ValueError (bad parameters) or MapCapacityError, changing nothing.
+        """
+        kernel = filter_config.kernel()
+        observed_box = self._observed_box()
+        if observed_box is not None:
+            self.grid.ensure(observed_box.dilated(kernel.shape[0] // 2))
+        self.kernel = kernel
+        self.config = replace(self.config, filter=filter_config)
+        self.grid["filtered"][...] = filter_map(self.raw, kernel)
+        self.grid["filtered_known"][...] = dilate_known(self.observed, self.radius, pad=False)
+        self._refresh_values(self.grid.box)
+        self.revision += 1
+
+    def set_output(self, output: OutputConfig) -> None:
+        """Use another OccupancyGrid value mapping; all values are recomputed."""
+        self.config = replace(self.config, output=output)
+        self._refresh_values(self.grid.box)
+        self.revision += 1
+
+    def reset(self) -> None:
+        """Forget every observation (the map keeps its extent)."""
+        self.grid.clear()
+        self.revision += 1
+
+    # -- internals ------------------------------------------------------------------
+    def _refresh_values(self, box: CellBox) -> None:
+        rows, cols = self.grid.slices(box)
+        out = self.config.output
+        for log_odds, known, values in (
+            ("raw", "observed", "raw_values"),
+            ("filtered", "filtered_known", "filtered_values"),
+        ):
+            self.grid[values][rows, cols] = occupancy_values(
+                self.grid[log_odds][rows, cols],
+                self.grid[known][rows, cols],
+                out.mode,
+                out.occupied_thresh,
+                out.free_thresh,
+            )
+
+    def _observed_box(self) -> CellBox | None:
+        observed = self.observed
+        if not observed.any():
+            return None
+        ys = np.flatnonzero(observed.any(axis=1))
+        xs = np.flatnonzero(observed.any(axis=0))
+        x0, y0 = self.grid.box.x0, self.grid.box.y0
+        return CellBox(x0 + int(xs[0]), y0 + int(ys[0]), x0 + int(xs[-1]) + 1, y0 + int(ys[-1]) + 1)

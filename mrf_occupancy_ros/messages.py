@@ -1,0 +1,86 @@
+"""Reading LaserScan and pose messages into core types, for rclpy and rosbags alike.
+
+Functions read attributes only (no rclpy import), so the node's messages and the message
+objects rosbags deserialises from a bag go through the same code.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .scan import BAD_POSE, LaserScan, Pose2D, ScanRejected
+
+POSE_TYPES = (
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "nav_msgs/msg/Odometry",
+)
+
+ZERO_STAMP = "zero_stamp"
+WRONG_FRAME = "wrong_frame"
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time as float seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def header_stamp(msg: Any) -> float:
+    """The header stamp in seconds; a zero stamp is rejected (it means "unset")."""
+    stamp = msg.header.stamp
+    if stamp.sec == 0 and stamp.nanosec == 0:
+        raise ScanRejected(ZERO_STAMP, "header stamp is zero")
+    return stamp_seconds(stamp)
+
+
+def scan_from_msg(msg: Any) -> LaserScan:
+    """sensor_msgs/LaserScan as a core LaserScan (ranges float32, not yet validated)."""
+    ranges = msg.ranges
+    if isinstance(ranges, np.ndarray):
+        ranges = ranges.astype(np.float32, copy=False)
+    elif len(ranges):  # rclpy gives array.array('f'): wrap its buffer, no per-element copy
+        ranges = np.frombuffer(memoryview(ranges), dtype=np.float32)
+    else:
+        ranges = np.zeros(0, dtype=np.float32)
+    return LaserScan(
+        ranges=ranges,
+        angle_min=float(msg.angle_min),
+        angle_max=float(msg.angle_max),
+        angle_increment=float(msg.angle_increment),
+        range_min=float(msg.range_min),
+        range_max=float(msg.range_max),
+    )
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Heading (rotation about +z) of a quaternion; rejects non-finite or zero-norm ones."""
+    norm = math.sqrt(x * x + y * y + z * z + w * w) if all(map(math.isfinite, (x, y, z, w))) else math.nan
+    if not math.isfinite(norm) or norm < 1e-9:
+        raise ScanRejected(BAD_POSE, f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def pose_from_msg(msg: Any) -> Pose2D:
+    """The planar pose of PoseStamped, PoseWithCovarianceStamped or Odometry."""
+    pose = msg.pose
+    if hasattr(pose, "pose"):  # PoseWithCovariance inside PoseWithCovarianceStamped / Odometry
+        pose = pose.pose
+    position, orientation = pose.position, pose.orientation
+    x, y = float(position.x), float(position.y)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(float(position.z))):
+        raise ScanRejected(BAD_POSE, f"position ({x}, {y}, {position.z}) is not finite")
+    yaw = yaw_from_quaternion(
+        float(orientation.x), float(orientation.y), float(orientation.z), float(orientation.w)
+    )
+    return Pose2D(x, y, yaw)
+
+
+def check_frame(msg: Any, expected: str) -> None:
+    """Reject a message whose header.frame_id is not ``expected`` (a leading '/' is ignored)."""
+    frame = msg.header.frame_id.lstrip("/")
+    if frame != expected.lstrip("/"):
+        raise ScanRejected(WRONG_FRAME, f"frame '{msg.header.frame_id}' is not '{expected}'")

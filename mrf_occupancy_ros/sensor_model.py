@@ -1,0 +1,126 @@
+"""The inverse sensor model of a laser scan: which cells one scan sees free or occupied.
+
+For each beam, cells from the laser's cell to the endpoint cell are traversed exactly
+(raycast.traverse); cells before the endpoint are free (log-odds l_free = logit(p_miss)),
+the endpoint cell is occupied (l_occ = logit(p_hit)). Within one scan a cell is updated at
+most once and occupied wins (OctoMap's rule). Readings follow REP 117:
+
+- NaN and -inf, and finite r < range_min, are skipped;
+- +inf and r > range_max mean "no return": with ``clear_on_no_return`` the beam clears
+  cells out to ``no_return_range`` (capped by range_max and max_range), with no endpoint;
+- a hit beyond ``max_range`` is cut: cleared out to max_range, no endpoint.
+
+Log-odds are natural logarithms: l = ln(p / (1 - p)). The paper's +-3.17 are the same
+p = 0.9 / 0.1 in base 2.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .conversions import log_odds
+from .grid import CellBox
+from .raycast import ray_lengths, traverse
+from .scan import LaserScan, Pose2D
+
+MAX_CELLS_PER_BATCH = 1 << 21
+"""Ray cells traversed per vectorised batch; bounds the memory of one huge scan."""
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Inverse sensor model parameters (probabilities; ranges in metres)."""
+
+    p_hit: float = 0.9
+    p_miss: float = 0.1
+    clear_on_no_return: bool = False
+    no_return_range: float = math.inf
+    max_range: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not (0.5 < self.p_hit < 1.0):
+            raise ValueError(f"p_hit must be in (0.5, 1), got {self.p_hit}")
+        if not (0.0 < self.p_miss < 0.5):
+            raise ValueError(f"p_miss must be in (0, 0.5), got {self.p_miss}")
+        if not (self.no_return_range > 0.0 and self.max_range > 0.0):
+            raise ValueError("no_return_range and max_range must be > 0")
+
+    @property
+    def l_occ(self) -> float:
+        return log_odds(self.p_hit)
+
+    @property
+    def l_free(self) -> float:
+        return log_odds(self.p_miss)
+
+
+@dataclass(frozen=True)
+class BeamEnds:
+    """The usable beams of a scan in continuous global cell coordinates."""
+
+    origin: np.ndarray  # (2,) laser position, cells
+    ends: np.ndarray  # (n, 2) ray end points, cells
+    hit: np.ndarray  # (n,) bool: the end point is an obstacle
+    box: CellBox  # every cell any ray visits
+
+    @property
+    def count(self) -> int:
+        return int(self.hit.size)
+
+
+@dataclass(frozen=True)
+class ScanUpdate:
+    """One scan's log-odds update D over ``box`` (array rows = y, cols = x)."""
+
+    box: CellBox
+    delta: np.ndarray  # float32: l_occ, l_free or 0 per cell
+    observed: np.ndarray  # bool: the scan says something about the cell
+
+
+def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: float) -> BeamEnds:
+    """End points of the beams that update the map, for a validated scan and pose."""
+    ranges = np.asarray(scan.ranges, dtype=np.float64)
+    angles = pose.yaw + scan.angle_min + scan.angle_increment * np.arange(ranges.size)
+    cut = min(model.max_range, scan.range_max)
+    hit = (ranges >= scan.range_min) & (ranges <= scan.range_max) & (ranges <= model.max_range)
+    cut_hit = (ranges >= scan.range_min) & (ranges <= scan.range_max) & (ranges > model.max_range)
+    no_return = (ranges == np.inf) | ((ranges > scan.range_max) & np.isfinite(ranges))
+    length = np.where(hit, ranges, np.where(cut_hit, cut, 0.0))
+    if model.clear_on_no_return:
+        length = np.where(no_return, min(model.no_return_range, cut), length)
+    used = hit | cut_hit | (no_return & model.clear_on_no_return)
+    length, angles, hit = length[used], angles[used], hit[used]
+    origin = np.array([pose.x, pose.y]) / resolution
+    ends = origin + (length / resolution)[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    cells = np.floor(np.vstack([ends, origin[None, :]])).astype(np.int64)
+    lo, hi = cells.min(axis=0), cells.max(axis=0) + 1
+    return BeamEnds(origin, ends, hit, CellBox(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
+
+
+def rasterize(beams: BeamEnds, model: SensorModel) -> ScanUpdate:
+    """The update D of a scan: free along each ray, occupied at hit end points."""
+    box = beams.box
+    rows, cols = box.y1 - box.y0, box.x1 - box.x0
+    free = np.zeros(rows * cols, dtype=bool)
+    occupied = np.zeros(rows * cols, dtype=bool)
+    lengths = ray_lengths(beams.origin, beams.ends)
+    for batch in _batches(lengths):
+        rays = traverse(beams.origin, beams.ends[batch])
+        flat = (rays.y - box.y0) * cols + (rays.x - box.x0)
+        free[flat] = True
+        occupied[flat[rays.last[beams.hit[batch]]]] = True
+    delta = np.zeros(rows * cols, dtype=np.float32)
+    delta[free] = model.l_free
+    delta[occupied] = model.l_occ  # occupied wins
+    return ScanUpdate(box, delta.reshape(rows, cols), free.reshape(rows, cols))
+
+
+def _batches(lengths: np.ndarray) -> list[slice]:
+    """Consecutive beam slices whose ray cells add up to about MAX_CELLS_PER_BATCH each."""
+    group = (np.cumsum(lengths) - 1) // MAX_CELLS_PER_BATCH
+    edges = [0, *(np.flatnonzero(np.diff(group)) + 1).tolist(), int(lengths.size)]
+    return [slice(a, b) for a, b in itertools.pairwise(edges) if b > a]

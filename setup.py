@@ -1,0 +1,43 @@
+"""ament_python package: installs the ament index marker, package.xml, config, launch and
+bags into share/mrf_occupancy_ros, and executables into lib/mrf_occupancy_ros."""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "mrf_occupancy_ros"
+
+
+def share_tree(folder: str) -> list[tuple[str, list[str]]]:
+    """data_files entries installing every file below ``folder`` into share/PACKAGE/."""
+    entries: dict[str, list[str]] = {}
+    for path in sorted(Path(folder).rglob("*")):
+        if path.is_file():
+            entries.setdefault(f"share/{PACKAGE}/{path.parent.as_posix()}", []).append(path.as_posix())
+    return sorted(entries.items())
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        *share_tree("config"),
+        *share_tree("launch"),
+        *share_tree("bags"),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "rosbags", "mcap"],
+    zip_safe=True,
+    maintainer="mrf_occupancy_ros maintainers",
+    maintainer_email="maintainers@mrf-occupancy-ros.invalid",
+    description="Online occupancy grid mapping with an MRF linear filter",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "mrf_demo = mrf_occupancy_ros.demo:main",
+        ],
+    },
+)
