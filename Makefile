@@ -23,7 +23,7 @@ $(STAMP): constraints.txt setup.py package.xml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/mrf_demo --out mrf_output
+	$(BIN)/mrf_replay --out mrf_output
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -37,7 +37,9 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "mrf_demo = mrf_occupancy_ros.demo:main",
+            "mrf_mapper = mrf_occupancy_ros.node:main",
+            "mrf_replay = mrf_occupancy_ros.replay:main",
+            "mrf_sim = mrf_occupancy_ros.sim_cli:main",
         ],
     },
 )

@@ -1,0 +1,119 @@
+"""Scan and pose messages in, integrated map out: the path shared by the node and replay.
+
+Messages are read by attribute (rclpy and rosbags objects alike). A scan goes through the
+same steps wherever it comes from: stamp check, geometry check, synchronisation with the
+poses (pose_sync), the laser mounting offset, and OnlineMapper.insert_scan. Every scan
+ends integrated or rejected with a reason code; a rejected one changes no cell.
+``now`` is the caller's clock in seconds (node time live, bag time offline).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .mapper import OnlineMapper
+from .messages import check_frame, header_stamp, pose_from_msg, scan_from_msg
+from .pose_sync import Matched, ScanSynchronizer, Unmatched
+from .scan import LaserScan, Pose2D, ScanRejected, validate_scan
+
+TIMING_WINDOW = 1000
+"""Integration times kept for the percentiles (most recent scans)."""
+
+
+@dataclass
+class PipelineStats:
+    """Counters since start (or reset): received = integrated + rejected + waiting."""
+
+    scans_received: int = 0
+    scans_integrated: int = 0
+    scans_rejected: Counter[str] = field(default_factory=Counter)
+    poses_received: int = 0
+    poses_rejected: Counter[str] = field(default_factory=Counter)
+    newest_integrated_stamp: float | None = None
+    integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+
+    def integration_percentile(self, q: float) -> float:
+        """q-th percentile (0..100) of recent per-scan integration times, seconds."""
+        return float(np.percentile(self.integration_seconds, q)) if self.integration_seconds else 0.0
+
+
+class ScanPipeline:
+    """Validates, synchronises and integrates scans into an OnlineMapper."""
+
+    def __init__(
+        self,
+        mapper: OnlineMapper,
+        synchronizer: ScanSynchronizer[LaserScan],
+        laser_offset: Pose2D,
+        map_frame: str = "map",
+    ):
+        self.mapper = mapper
+        self.sync = synchronizer
+        self.laser_offset = laser_offset
+        self.map_frame = map_frame
+        self.stats = PipelineStats()
+        self.paused = False
+
+    @property
+    def scans_waiting(self) -> int:
+        return self.sync.waiting
+
+    def add_pose_msg(self, msg: Any, now: float) -> None:
+        """A PoseStamped, PoseWithCovarianceStamped or Odometry of the base in map_frame."""
+        self.stats.poses_received += 1
+        try:
+            check_frame(msg, self.map_frame)
+            stamp = header_stamp(msg)
+            pose = pose_from_msg(msg)
+        except ScanRejected as rejected:
+            self.stats.poses_rejected[rejected.reason] += 1
+            return
+        self._integrate(self.sync.add_pose(stamp, pose, now))
+
+    def add_scan_msg(self, msg: Any, now: float) -> None:
+        """A sensor_msgs/LaserScan."""
+        self.stats.scans_received += 1
+        try:
+            stamp = header_stamp(msg)
+            scan = scan_from_msg(msg)
+            validate_scan(scan)
+        except ScanRejected as rejected:
+            self.stats.scans_rejected[rejected.reason] += 1
+            return
+        self._integrate(self.sync.add_scan(stamp, scan, now))
+
+    def poll(self, now: float) -> None:
+        """Resolve scans whose wait for a pose has ended."""
+        self._integrate(self.sync.poll(now))
+
+    def flush(self) -> None:
+        """Resolve every waiting scan (end of input)."""
+        self._integrate(self.sync.flush())
+
+    def reset(self) -> None:
+        """Clear the map; poses and counters are kept."""
+        self.mapper.reset()
+
+    def _integrate(self, results: list[Matched[LaserScan] | Unmatched[LaserScan]]) -> None:
+        for result in results:
+            if isinstance(result, Unmatched):
+                self.stats.scans_rejected[result.reason] += 1
+                continue
+            if self.paused:
+                self.stats.scans_rejected["paused"] += 1
+                continue
+            started = time.perf_counter()
+            try:
+                self.mapper.insert_scan(result.item, result.pose.compose(self.laser_offset))
+            except ScanRejected as rejected:
+                self.stats.scans_rejected[rejected.reason] += 1
+                continue
+            self.stats.integration_seconds.append(time.perf_counter() - started)
+            self.stats.scans_integrated += 1
+            newest = self.stats.newest_integrated_stamp
+            self.stats.newest_integrated_stamp = result.stamp if newest is None else max(newest, result.stamp)
