@@ -3,7 +3,8 @@
 Arrays are OccupancyGrid-ordered: row 0 is the lowest y. Image files are the other way
 up: their first row is the highest y. Trinary pixels: 0 occupied, 254 free, 205 unknown.
 Scale pixels: 255 - round(2.55 * value) for known cells, 205 unknown. Loading follows
-map_server: p = (255 - pixel) / 255 (or pixel / 255 with negate), then the thresholds.
+Nav2's map_server: p = (255 - pixel) / 255 (or pixel / 255 with negate), then the
+thresholds; between them, scale maps get round(100 (p - free) / (occupied - free)).
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ import yaml
 from .conversions import UNKNOWN, validate_thresholds
 
 OCCUPIED_PIXEL, FREE_PIXEL, UNKNOWN_PIXEL = 0, 254, 205
+UNKNOWN_PIXEL_FREE_THRESH = 0.196
+"""Largest free_thresh written with a trinary image (ROS 1 map_saver's value): pixel 205
+means occupancy 1 - 205 / 255 = 0.196, so free_thresh 0.25 would load unknown as free."""
 
 
 class MapFileError(ValueError):
@@ -65,9 +69,13 @@ def pixels_to_occupancy(
     values = np.full(pixels.shape, UNKNOWN, dtype=np.int8)
     occupied = occupancy > occupied_thresh
     free = occupancy < free_thresh
-    if mode == "scale":
-        between = ~occupied & ~free & (pixels != UNKNOWN_PIXEL)
-        values[between] = np.rint(99.0 * (occupancy[between] - free_thresh) / (occupied_thresh - free_thresh))
+    if mode == "scale":  # 205 stays unknown; between the thresholds, Nav2's linear scale
+        known = pixels != UNKNOWN_PIXEL
+        occupied &= known
+        free &= known
+        between = ~occupied & ~free & known
+        ratio = (occupancy[between] - free_thresh) / (occupied_thresh - free_thresh)
+        values[between] = np.rint(ratio * 100.0)
     values[occupied] = 100
     values[free] = 0
     return np.ascontiguousarray(values[::-1])
@@ -84,6 +92,8 @@ def write_map(
 ) -> Path:
     """Write ``<stem>.pgm`` and ``<stem>.yaml`` (map_server format); returns the YAML path."""
     validate_thresholds(occupied_thresh, free_thresh)
+    if mode == "trinary":  # pixel 205 (occupancy 0.196) must load as unknown, not free
+        free_thresh = min(free_thresh, UNKNOWN_PIXEL_FREE_THRESH)
     yaml_path = Path(yaml_path).with_suffix(".yaml")
     image_path = yaml_path.with_suffix(".pgm")
     pixels = occupancy_to_pixels(values, mode)

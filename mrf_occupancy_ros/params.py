@@ -33,6 +33,7 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] = ()
+    odd: bool = False
 
     def check(self, value: Any) -> str | None:
         """An error message if ``value`` is not allowed, else None."""
@@ -48,6 +49,8 @@ class ParamSpec:
                 return f"{self.name} must be >= {self.low}, got {value}"
             if self.high is not None and value > self.high:
                 return f"{self.name} must be <= {self.high}, got {value}"
+        if self.odd and value % 2 == 0:
+            return f"{self.name} must be odd, got {value}"
         if self.choices and value not in self.choices:
             return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
         return None
@@ -78,7 +81,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("clamp_max", 3.5, "Upper log-odds clamp (OctoMap: 3.5).", True, 1e-6, 100.0),
     # MRF filter (live changes recompute the filtered map from the raw one).
     ParamSpec("kernel_mode", "paper", "MRF kernel: paper (n_v window) or exact.", choices=("paper", "exact")),
-    ParamSpec("kernel_size", 3, "n_v of the paper kernel (odd).", low=3, high=31),
+    ParamSpec("kernel_size", 3, "n_v of the paper kernel (odd).", low=3, high=31, odd=True),
     ParamSpec("sigma2", 0.25, "sigma^2 of the MRF likelihood (larger = smoother).", low=1e-4, high=100.0),
     ParamSpec("exact_eps", 1e-3, "Mass the exact kernel may drop at its window edge.", low=1e-8, high=0.5),
     # Output.

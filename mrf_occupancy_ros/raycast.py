@@ -67,8 +67,9 @@ def traverse(start: np.ndarray, ends: np.ndarray) -> RayCells:
     x_first = np.zeros(x_count.size, dtype=np.int64)
     np.cumsum(x_count[:-1], out=x_first[1:])
     k = np.arange(x_ray.size) - x_first[x_ray]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        along_y = (first[x_ray, 0] + k) * (distance[x_ray, 1] / distance[x_ray, 0])
+    # Multiply before dividing: dy / dx alone can overflow for a nearly vertical ray.
+    with np.errstate(over="ignore"):
+        along_y = (first[x_ray, 0] + k) * distance[x_ray, 1] / distance[x_ray, 0]
     y_before = np.clip(np.ceil(along_y - first[x_ray, 1]), 0, crossings[x_ray, 1]).astype(np.int64)
     x_position = offsets[x_ray] + 1 + k + y_before
 

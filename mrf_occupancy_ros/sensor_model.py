@@ -25,7 +25,7 @@ import numpy as np
 from .conversions import log_odds
 from .grid import CellBox
 from .raycast import ray_lengths, traverse
-from .scan import LaserScan, Pose2D
+from .scan import MAX_COORDINATE, LaserScan, Pose2D
 
 MAX_CELLS_PER_BATCH = 1 << 21
 """Ray cells traversed per vectorised batch; bounds the memory of one huge scan."""
@@ -93,7 +93,9 @@ def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: flo
     if model.clear_on_no_return:
         length = np.where(no_return, min(model.no_return_range, cut), length)
     used = hit | cut_hit | (no_return & model.clear_on_no_return)
-    length, angles, hit = length[used], angles[used], hit[used]
+    # Beyond MAX_COORDINATE a beam cannot fit any map; capping keeps the cell cast finite.
+    length = np.minimum(length[used], 2.0 * MAX_COORDINATE)
+    angles, hit = angles[used], hit[used]
     origin = np.array([pose.x, pose.y]) / resolution
     ends = origin + (length / resolution)[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     cells = np.floor(np.vstack([ends, origin[None, :]])).astype(np.int64)

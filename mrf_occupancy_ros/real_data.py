@@ -1,0 +1,166 @@
+"""Mapping real CARMEN logs end to end, and how consistent the maps are with the scans.
+
+A log is imported into a rosbag2 (carmen_import), the bag is replayed through the node's
+own path (bag_mapping), and the final raw and filtered maps are scored against the scan
+end points. The poses are SLAM-corrected, so in a consistent map most end points fall on
+cells the map calls occupied; crisper walls mean fewer occupied cells.
+
+    python -m mrf_occupancy_ros.real_data [DATASETS] [--params FILE] [--out DIR]
+
+writes ``real_data.json``, ``real_data.md`` (the table) and one raw-beside-filtered PNG
+per dataset into DIR (default docs/real_data).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .bag_io import BagError
+from .bag_mapping import ReplayError, map_bags, plan_bag
+from .carmen import CarmenError, CarmenLog, parse_log, read_lines
+from .carmen_import import import_log
+from .figures import write_side_by_side
+from .mapper import OnlineMapper
+from .params import ParamsError, Value, load_params_file
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_DATASETS = REPO.parent / "shared" / "datasets"
+DEFAULT_PARAMS = REPO / "config" / "real_lidar.yaml"
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """How one map agrees with the scan end points."""
+
+    endpoints_on_occupied: float  # share of end points whose cell is occupied (100)
+    occupied_cells: int
+    free_share: float  # share of known cells that are free (0)
+
+    def as_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class DatasetResult:
+    name: str
+    scans: int
+    seconds: float
+    scans_per_second: float
+    raw: Consistency
+    filtered: Consistency
+
+
+def log_endpoints(log: CarmenLog, max_range: float) -> np.ndarray:
+    """World (x, y) of every returned beam of every scan whose range is at most max_range."""
+    points = []
+    for scan in log.scans:
+        angles = scan.laser_pose.yaw + scan.angle_min + scan.angle_increment * np.arange(scan.ranges.size)
+        hit = np.isfinite(scan.ranges) & (scan.ranges <= min(max_range, scan.range_max))
+        r = scan.ranges[hit].astype(np.float64)
+        pose = scan.laser_pose
+        points.append(np.stack([pose.x + r * np.cos(angles[hit]), pose.y + r * np.sin(angles[hit])], axis=1))
+    return np.concatenate(points) if points else np.zeros((0, 2))
+
+
+def consistency(values: np.ndarray, origin: tuple[float, float], resolution: float, endpoints: np.ndarray) -> Consistency:
+    """Score OccupancyGrid ``values`` (row 0 = lowest y) against end points (world, m)."""
+    cols = np.floor((endpoints[:, 0] - origin[0]) / resolution).astype(np.int64)
+    rows = np.floor((endpoints[:, 1] - origin[1]) / resolution).astype(np.int64)
+    inside = (rows >= 0) & (rows < values.shape[0]) & (cols >= 0) & (cols < values.shape[1])
+    on_occupied = np.zeros(endpoints.shape[0], dtype=bool)
+    on_occupied[inside] = values[rows[inside], cols[inside]] == 100
+    known = values >= 0
+    return Consistency(
+        endpoints_on_occupied=float(on_occupied.mean()) if on_occupied.size else 0.0,
+        occupied_cells=int(np.count_nonzero(values == 100)),
+        free_share=float(np.count_nonzero(values == 0) / max(1, np.count_nonzero(known))),
+    )
+
+
+def map_log(path: Path, values: dict[str, Value], workdir: Path) -> tuple[OnlineMapper, CarmenLog, float]:
+    """Import and replay one log; returns the final mapper, the parsed log and the replay
+    wall time in seconds."""
+    log = parse_log(read_lines(path))
+    bag = workdir / path.name.split(".")[0]
+    import_log(log, bag)
+    plan = plan_bag(bag, "/scan", "/pose", "/ground_truth")
+    started = time.perf_counter()
+    result = map_bags([plan], values)
+    return result.mapper, log, time.perf_counter() - started
+
+
+def evaluate(path: Path, values: dict[str, Value], workdir: Path) -> tuple[DatasetResult, OnlineMapper]:
+    mapper, log, seconds = map_log(path, values, workdir)
+    max_range = float(values["max_range"]) or np.inf
+    endpoints = log_endpoints(log, max_range)
+    result = DatasetResult(
+        name=path.parent.name,
+        scans=len(log.scans),
+        seconds=round(seconds, 3),
+        scans_per_second=round(len(log.scans) / seconds, 1),
+        raw=consistency(mapper.raw_values, mapper.origin, mapper.resolution, endpoints),
+        filtered=consistency(mapper.filtered_values, mapper.origin, mapper.resolution, endpoints),
+    )
+    return result, mapper
+
+
+def table(results: list[DatasetResult]) -> str:
+    """The Markdown table of results."""
+    lines = [
+        "| dataset | scans | scans/s | end points on occupied (raw / filtered) "
+        "| occupied cells (raw / filtered) | free share of known (raw / filtered) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.name} | {r.scans} | {r.scans_per_second:.0f} "
+            f"| {r.raw.endpoints_on_occupied:.3f} / {r.filtered.endpoints_on_occupied:.3f} "
+            f"| {r.raw.occupied_cells} / {r.filtered.occupied_cells} "
+            f"| {r.raw.free_share:.3f} / {r.filtered.free_share:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="real_data", description=__doc__.split("\n\n")[0])
+    parser.add_argument("datasets", nargs="?", type=Path, default=DEFAULT_DATASETS)
+    parser.add_argument("--params", type=Path, default=DEFAULT_PARAMS)
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "real_data")
+    args = parser.parse_args(argv)
+    try:
+        values = load_params_file(args.params)
+        logs = sorted(args.datasets.glob("*/*.log.gz"))
+        if not logs:
+            raise CarmenError(f"no */*.log.gz under {args.datasets}")
+        args.out.mkdir(parents=True, exist_ok=True)
+        results = []
+        with tempfile.TemporaryDirectory() as workdir:
+            for path in logs:
+                result, mapper = evaluate(path, values, Path(workdir))
+                results.append(result)
+                write_side_by_side(
+                    args.out / f"{result.name}.png",
+                    [mapper.raw_values, mapper.filtered_values],
+                    ["RAW", "FILTERED"],
+                    mapper.resolution,
+                )
+                print(f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr)
+    except (CarmenError, BagError, ReplayError, ParamsError, OSError) as error:
+        print(f"real_data: {error}", file=sys.stderr)
+        return 2
+    (args.out / "real_data.json").write_text(json.dumps([asdict(r) for r in results], indent=2) + "\n")
+    (args.out / "real_data.md").write_text(table(results))
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""Pose buffer and scan/pose time synchronisation."""
+
+import math
+
+import pytest
+
+from mrf_occupancy_ros.pose_sync import (
+    NO_POSE,
+    QUEUE_FULL,
+    TOO_OLD,
+    Matched,
+    PoseBuffer,
+    ScanSynchronizer,
+    Unmatched,
+    interpolate,
+    wrap_angle,
+)
+from mrf_occupancy_ros.scan import Pose2D
+
+
+def approx_pose(pose: Pose2D, x: float, y: float, yaw: float, abs_tol: float = 1e-12) -> bool:
+    return (
+        pose.x == pytest.approx(x, abs=abs_tol)
+        and pose.y == pytest.approx(y, abs=abs_tol)
+        and wrap_angle(pose.yaw - yaw) == pytest.approx(0.0, abs=abs_tol)
+    )
+
+
+def test_wrap_angle():
+    assert wrap_angle(0.0) == 0.0
+    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert wrap_angle(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
+    assert wrap_angle(7.0) == pytest.approx(7.0 - 2 * math.pi)
+    assert wrap_angle(math.pi) == math.pi
+    assert abs(wrap_angle(-math.pi)) == pytest.approx(math.pi)  # -pi and pi are the same heading
+
+
+def test_interpolation_is_linear_in_position():
+    pose = interpolate(Pose2D(1.0, -2.0, 0.2), Pose2D(3.0, 2.0, 0.6), 0.25)
+    assert approx_pose(pose, 1.5, -1.0, 0.3)
+    assert approx_pose(interpolate(Pose2D(1, 2, 0.1), Pose2D(5, 6, 0.3), 0.0), 1, 2, 0.1)
+    assert approx_pose(interpolate(Pose2D(1, 2, 0.1), Pose2D(5, 6, 0.3), 1.0), 5, 6, 0.3)
+
+
+@pytest.mark.parametrize(
+    ("yaw0", "yaw1", "fraction", "expected"),
+    [
+        (math.pi - 0.1, -math.pi + 0.1, 0.5, math.pi),  # across +pi: the short way, not through 0
+        (-math.pi + 0.1, math.pi - 0.1, 0.25, -math.pi + 0.05),
+        (math.pi - 0.2, -math.pi + 0.2, 0.75, -math.pi + 0.1),
+        (0.1, -0.1, 0.5, 0.0),
+        (3.0, -3.0, 0.5, math.pi),
+    ],
+)
+def test_yaw_takes_the_shortest_arc_across_pi(yaw0, yaw1, fraction, expected):
+    pose = interpolate(Pose2D(0, 0, yaw0), Pose2D(0, 0, yaw1), fraction)
+    assert approx_pose(pose, 0, 0, expected)
+    assert -math.pi < pose.yaw <= math.pi
+
+
+def test_buffer_interpolates_between_bracketing_poses_and_returns_exact_stamps():
+    buffer = PoseBuffer()
+    buffer.add(10.0, Pose2D(0.0, 0.0, 0.0))
+    buffer.add(10.2, Pose2D(2.0, 0.0, 0.2))
+    assert approx_pose(buffer.interpolate(10.05, tolerance=0.1), 0.5, 0.0, 0.05)
+    assert buffer.interpolate(10.2, tolerance=0.0) == Pose2D(2.0, 0.0, 0.2)
+    assert buffer.interpolate(10.3, tolerance=1.0) is None  # not bracketed
+    assert buffer.interpolate(9.9, tolerance=1.0) is None
+    buffer.add(20.0, Pose2D(3.0, 0.0, 0.0))
+    assert buffer.interpolate(15.0, tolerance=1.0) is None  # both neighbours too far
+    assert buffer.nearest(19.5, tolerance=0.6) == Pose2D(3.0, 0.0, 0.0)
+    assert buffer.nearest(15.0, tolerance=1.0) is None
+
+
+def test_out_of_order_poses_are_sorted_and_equal_stamps_replace():
+    buffer = PoseBuffer()
+    for stamp in (3.0, 1.0, 2.0, 5.0, 4.0):
+        buffer.add(stamp, Pose2D(stamp, 0.0, 0.0))
+    assert len(buffer) == 5 and buffer.oldest == 1.0 and buffer.newest == 5.0 and buffer.duration == 4.0
+    assert approx_pose(buffer.interpolate(2.5, 1.0), 2.5, 0.0, 0.0)
+    assert approx_pose(buffer.interpolate(4.25, 1.0), 4.25, 0.0, 0.0)
+    buffer.add(2.0, Pose2D(-1.0, 0.0, 0.0))
+    assert len(buffer) == 5 and buffer.interpolate(2.0, 0.0) == Pose2D(-1.0, 0.0, 0.0)
+
+
+def test_buffer_span_bound():
+    buffer = PoseBuffer(span=1.0, capacity=1000)
+    for k in range(50):
+        buffer.add(0.1 * k, Pose2D(k, 0, 0))
+    assert buffer.newest == pytest.approx(4.9)
+    assert buffer.oldest >= buffer.newest - 1.0 - 1e-9
+    assert buffer.duration <= 1.0 + 1e-9
+    # A pose older than the span is dropped right away.
+    buffer.add(1.0, Pose2D(0, 0, 0))
+    assert buffer.oldest >= buffer.newest - 1.0 - 1e-9
+
+
+def test_buffer_capacity_bound():
+    buffer = PoseBuffer(span=1000.0, capacity=10)
+    for k in range(25):
+        buffer.add(float(k), Pose2D(k, 0, 0))
+    assert len(buffer) == 10 and buffer.oldest == 15.0 and buffer.newest == 24.0
+
+
+def test_clear_empties_the_buffer():
+    buffer = PoseBuffer()
+    buffer.add(1.0, Pose2D(0, 0, 0))
+    buffer.clear()
+    assert len(buffer) == 0 and buffer.oldest is None and buffer.newest is None and buffer.duration == 0.0
+    assert buffer.nearest(1.0, 10.0) is None
+
+
+# -- the synchroniser -------------------------------------------------------------------------
+
+
+def test_a_scan_between_poses_is_matched_at_once():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
+    assert sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0) == []
+    assert sync.add_pose(1.1, Pose2D(1, 0, 0), now=1.1) == []
+    [result] = sync.add_scan(1.04, "scan", now=1.1)
+    assert isinstance(result, Matched) and result.item == "scan" and result.stamp == 1.04
+    assert approx_pose(result.pose, 0.4, 0.0, 0.0, abs_tol=1e-9)
+    assert sync.waiting == 0
+
+
+def test_a_scan_newer_than_every_pose_waits_for_a_later_pose():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    assert sync.add_scan(1.05, "a", now=1.05) == []
+    assert sync.add_scan(1.08, "b", now=1.08) == []
+    assert sync.waiting == 2
+    assert sync.poll(now=1.2) == []  # wait not over, no pose yet
+    results = sync.add_pose(1.1, Pose2D(1, 0, math.pi / 2), now=1.2)
+    assert [r.item for r in results] == ["a", "b"] and all(isinstance(r, Matched) for r in results)
+    assert approx_pose(results[0].pose, 0.5, 0.0, math.pi / 4, abs_tol=1e-9)
+    assert approx_pose(results[1].pose, 0.8, 0.0, 0.4 * math.pi, abs_tol=1e-9)
+    assert sync.waiting == 0
+
+
+def test_a_waiting_scan_expires_after_max_scan_wait():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync.add_scan(1.05, "near", now=2.0)  # within tolerance of the newest pose
+    sync.add_scan(1.5, "far", now=2.0)
+    assert sync.poll(now=2.49) == [] and sync.waiting == 2
+    results = sync.poll(now=2.5)
+    assert sync.waiting == 0
+    near, far = results
+    assert isinstance(near, Matched) and near.pose == Pose2D(0, 0, 0)  # nearest pose, held
+    assert isinstance(far, Unmatched) and far.reason == NO_POSE
+
+
+def test_flush_resolves_every_waiting_scan():
+    sync: ScanSynchronizer[int] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=100.0)
+    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    for k in range(3):
+        sync.add_scan(1.05 + k, k, now=1.0)
+    results = sync.flush()
+    assert [type(r) for r in results] == [Matched, Unmatched, Unmatched]
+    assert sync.waiting == 0 and sync.flush() == []
+
+
+def test_a_scan_without_a_close_pose_is_rejected():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
+    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync.add_pose(3.0, Pose2D(1, 0, 0), now=3.0)
+    [result] = sync.add_scan(2.0, "gap", now=3.0)
+    assert isinstance(result, Unmatched) and result.reason == NO_POSE
+    [result] = sync.add_scan(1.09, "close", now=3.0)  # bracketed, 0.09 s from a pose
+    assert isinstance(result, Matched)
+    assert approx_pose(result.pose, 0.045, 0.0, 0.0, abs_tol=1e-9)
+
+
+def test_a_scan_older_than_the_buffer_is_rejected_as_too_old():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, buffer_span=1.0)
+    for k in range(30):
+        sync.add_pose(10.0 + 0.1 * k, Pose2D(k, 0, 0), now=10.0 + 0.1 * k)
+    [result] = sync.add_scan(5.0, "old", now=13.0)
+    assert isinstance(result, Unmatched) and result.reason == TOO_OLD
+    [result] = sync.add_scan(sync.poses.oldest - 0.05, "just", now=13.0)  # within tolerance of the oldest
+    assert isinstance(result, Matched)
+
+
+def test_the_waiting_queue_is_bounded():
+    sync: ScanSynchronizer[int] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=100.0, max_waiting=3)
+    results = []
+    for k in range(5):
+        results += sync.add_scan(float(k), k, now=0.0)
+    assert sync.waiting == 3
+    assert [(r.item, r.reason) for r in results] == [(0, QUEUE_FULL), (1, QUEUE_FULL)]
+    later = sync.add_pose(4.0, Pose2D(0, 0, 0), now=0.0)
+    assert [r.item for r in later] == [2, 3, 4]
+    assert [type(r) for r in later] == [Unmatched, Unmatched, Matched]  # 2, 3 not within 0.1 s
+
+
+def test_poses_arriving_out_of_order_still_resolve_scans():
+    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
+    sync.add_pose(2.0, Pose2D(2, 0, 0), now=2.0)
+    sync.add_pose(1.9, Pose2D(1.9, 0, 0), now=2.0)  # late
+    [result] = sync.add_scan(1.95, "s", now=2.0)
+    assert isinstance(result, Matched) and approx_pose(result.pose, 1.95, 0.0, 0.0, abs_tol=1e-9)
+
+
+def test_clear_forgets_poses_and_waiting_scans():
+    sync: ScanSynchronizer[str] = ScanSynchronizer()
+    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync.add_scan(2.0, "w", now=1.0)
+    sync.clear()
+    assert sync.waiting == 0 and len(sync.poses) == 0
