@@ -19,7 +19,7 @@ setup: $(STAMP)
 $(STAMP): constraints.txt setup.py package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet -c constraints.txt $(RUNTIME) $(TOOLS)
-	$(BIN)/pip install --quiet -c constraints.txt --no-deps --no-build-isolation -e .
+	$(BIN)/pip install --quiet -c constraints.txt --no-deps --no-build-isolation --use-pep517 -e .
 	touch $(STAMP)
 
 run: $(STAMP)

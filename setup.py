@@ -40,6 +40,7 @@ setup(
             "mrf_mapper = mrf_occupancy_ros.node:main",
             "mrf_replay = mrf_occupancy_ros.replay:main",
             "mrf_sim = mrf_occupancy_ros.sim_cli:main",
+            "mrf_import_carmen = mrf_occupancy_ros.carmen_import:main",
         ],
     },
 )

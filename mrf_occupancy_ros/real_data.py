@@ -70,7 +70,9 @@ def log_endpoints(log: CarmenLog, max_range: float) -> np.ndarray:
     return np.concatenate(points) if points else np.zeros((0, 2))
 
 
-def consistency(values: np.ndarray, origin: tuple[float, float], resolution: float, endpoints: np.ndarray) -> Consistency:
+def consistency(
+    values: np.ndarray, origin: tuple[float, float], resolution: float, endpoints: np.ndarray
+) -> Consistency:
     """Score OccupancyGrid ``values`` (row 0 = lowest y) against end points (world, m)."""
     cols = np.floor((endpoints[:, 0] - origin[0]) / resolution).astype(np.int64)
     rows = np.floor((endpoints[:, 1] - origin[1]) / resolution).astype(np.int64)
@@ -152,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
                     ["RAW", "FILTERED"],
                     mapper.resolution,
                 )
-                print(f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr)
+                print(
+                    f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr
+                )
     except (CarmenError, BagError, ReplayError, ParamsError, OSError) as error:
         print(f"real_data: {error}", file=sys.stderr)
         return 2
