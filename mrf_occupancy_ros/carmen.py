@@ -169,7 +169,7 @@ def _parse_flaser(fields: list[str]) -> _RawScan | None:
         return None
     if count < 2 or len(fields) != count + 11:
         return None
-    numbers = _floats(fields[2 : count + 8] + [fields[count + 8]])
+    numbers = _floats(fields[2 : count + 9])  # ranges, pose, odometry, ipc_timestamp
     if numbers is None:
         return None
     ranges = numbers[:count].astype(np.float32)
