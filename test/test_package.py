@@ -77,9 +77,11 @@ def test_ament_index_marker_package_xml_and_share_files(install: Path) -> None:
     share = install / "share" / PACKAGE
     assert (share / "package.xml").read_text() == (REPO / "package.xml").read_text()
     for folder in ("config", "launch", "bags"):
-        expected = sorted(p.relative_to(REPO).as_posix() for p in (REPO / folder).rglob("*") if p.is_file())
-        installed = sorted(p.relative_to(share).as_posix() for p in (share / folder).rglob("*") if p.is_file())
-        assert installed == expected, folder
+
+        def files(root: Path, folder: str = folder) -> list[str]:
+            return sorted(p.relative_to(root).as_posix() for p in (root / folder).rglob("*") if p.is_file())
+
+        assert files(share) == files(REPO), folder
     assert (share / "config" / "mrf_mapper.yaml").is_file()
 
 
