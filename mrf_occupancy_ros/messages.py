@@ -28,12 +28,23 @@ def stamp_seconds(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
-def header_stamp(msg: Any) -> float:
-    """The header stamp in seconds; a zero stamp is rejected (it means "unset")."""
+def _set_stamp(msg: Any) -> Any:
+    """The header stamp; a zero stamp is rejected (it means "unset")."""
     stamp = msg.header.stamp
     if stamp.sec == 0 and stamp.nanosec == 0:
         raise ScanRejected(ZERO_STAMP, "header stamp is zero")
-    return stamp_seconds(stamp)
+    return stamp
+
+
+def header_stamp_ns(msg: Any) -> int:
+    """The header stamp in integer nanoseconds (zero rejected)."""
+    stamp = _set_stamp(msg)
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def header_stamp(msg: Any) -> float:
+    """The header stamp in seconds (zero rejected)."""
+    return stamp_seconds(_set_stamp(msg))
 
 
 def scan_from_msg(msg: Any) -> LaserScan:

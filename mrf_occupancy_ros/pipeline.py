@@ -17,12 +17,14 @@ from typing import Any
 import numpy as np
 
 from .mapper import OnlineMapper
-from .messages import check_frame, header_stamp, pose_from_msg, scan_from_msg
+from .messages import check_frame, header_stamp, header_stamp_ns, pose_from_msg, scan_from_msg
 from .pose_sync import Matched, ScanSynchronizer, Unmatched
 from .scan import LaserScan, Pose2D, ScanRejected, validate_scan
 
 TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
+PAUSED = "paused"
+"""Reason code of scans dropped while the pipeline is paused."""
 
 
 @dataclass
@@ -34,12 +36,26 @@ class PipelineStats:
     scans_rejected: Counter[str] = field(default_factory=Counter)
     poses_received: int = 0
     poses_rejected: Counter[str] = field(default_factory=Counter)
-    newest_integrated_stamp: float | None = None
+    newest_integrated_stamp_ns: int | None = None
     integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+
+    @property
+    def newest_integrated_stamp(self) -> float | None:
+        """Stamp of the newest integrated scan in seconds (None before the first)."""
+        stamp = self.newest_integrated_stamp_ns
+        return None if stamp is None else stamp * 1e-9
 
     def integration_percentile(self, q: float) -> float:
         """q-th percentile (0..100) of recent per-scan integration times, seconds."""
         return float(np.percentile(self.integration_seconds, q)) if self.integration_seconds else 0.0
+
+
+@dataclass(frozen=True)
+class StampedScan:
+    """A scan waiting for its pose, with its exact header stamp (integer nanoseconds)."""
+
+    scan: LaserScan
+    stamp_ns: int
 
 
 class ScanPipeline:
@@ -48,7 +64,7 @@ class ScanPipeline:
     def __init__(
         self,
         mapper: OnlineMapper,
-        synchronizer: ScanSynchronizer[LaserScan],
+        synchronizer: ScanSynchronizer[StampedScan],
         laser_offset: Pose2D,
         map_frame: str = "map",
     ):
@@ -79,13 +95,13 @@ class ScanPipeline:
         """A sensor_msgs/LaserScan."""
         self.stats.scans_received += 1
         try:
-            stamp = header_stamp(msg)
+            stamp, stamp_ns = header_stamp(msg), header_stamp_ns(msg)
             scan = scan_from_msg(msg)
             validate_scan(scan)
         except ScanRejected as rejected:
             self.stats.scans_rejected[rejected.reason] += 1
             return
-        self._integrate(self.sync.add_scan(stamp, scan, now))
+        self._integrate(self.sync.add_scan(stamp, StampedScan(scan, stamp_ns), now))
 
     def poll(self, now: float) -> None:
         """Resolve scans whose wait for a pose has ended."""
@@ -99,21 +115,21 @@ class ScanPipeline:
         """Clear the map; poses and counters are kept."""
         self.mapper.reset()
 
-    def _integrate(self, results: list[Matched[LaserScan] | Unmatched[LaserScan]]) -> None:
+    def _integrate(self, results: list[Matched[StampedScan] | Unmatched[StampedScan]]) -> None:
         for result in results:
             if isinstance(result, Unmatched):
                 self.stats.scans_rejected[result.reason] += 1
                 continue
             if self.paused:
-                self.stats.scans_rejected["paused"] += 1
+                self.stats.scans_rejected[PAUSED] += 1
                 continue
             started = time.perf_counter()
             try:
-                self.mapper.insert_scan(result.item, result.pose.compose(self.laser_offset))
+                self.mapper.insert_scan(result.item.scan, result.pose.compose(self.laser_offset))
             except ScanRejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
                 continue
             self.stats.integration_seconds.append(time.perf_counter() - started)
             self.stats.scans_integrated += 1
-            newest = self.stats.newest_integrated_stamp
-            self.stats.newest_integrated_stamp = result.stamp if newest is None else max(newest, result.stamp)
+            newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
+            self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)

@@ -1,0 +1,413 @@
+"""The ``mrf_mapper`` ROS 2 node: LaserScan + pose in, raw and MRF-filtered OccupancyGrid out.
+
+A thin edge over the core: every message goes through pipeline.ScanPipeline (stamp and
+geometry checks, time sync with the pose buffer, laser offset, OnlineMapper.insert_scan),
+which counts each rejected input by reason; the node adds topics, timers, services,
+parameters and a throttled warning per rejection reason. Poses are the robot base in
+``map_frame``; the laser's mounting on the base is laser_x / laser_y / laser_yaw (no tf2).
+
+Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; depth 50) and
+``pose`` (type per ``pose_type``; reliable, depth 100). Publishes ``map`` (filtered), ``map_raw``
+and ``map_metadata`` (reliable, transient_local, depth 1) every ``publish_period`` seconds
+when the map changed, and ``/diagnostics``. Services ``~/save_map``, ``~/reset``, ``~/pause``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import tempfile
+import threading
+import traceback
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Header
+from std_srvs.srv import SetBool, Trigger
+
+from . import params
+from .grid import MapCapacityError
+from .map_io import write_map
+from .mapper import OnlineMapper
+from .params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
+from .pipeline import PAUSED, ScanPipeline
+from .pose_sync import ScanSynchronizer
+from .ros_messages import (
+    diagnostic_array,
+    map_metadata,
+    occupancy_grid,
+    parameter_descriptor,
+    pipeline_values,
+    time_msg,
+)
+
+POSE_MESSAGES = {
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "geometry_msgs/msg/PoseWithCovarianceStamped": PoseWithCovarianceStamped,
+    "nav_msgs/msg/Odometry": Odometry,
+}
+MAP_QOS = QoSProfile(
+    depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
+)
+SCAN_QOS = QoSProfile(
+    depth=50, reliability=QoSReliabilityPolicy.BEST_EFFORT, durability=QoSDurabilityPolicy.VOLATILE
+)
+"""Sensor-data QoS (best effort: any publisher matches) with a deeper queue than its 5, so
+a slow integration (the map growing) drops no scans of a 40 Hz laser."""
+POSE_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+POLL_PERIOD = 0.05
+"""Seconds between checks for scans whose wait for a pose has ended."""
+STOP_CHECK_PERIOD = 0.1
+"""Seconds between checks for a stop request (SIGINT / SIGTERM) while spinning."""
+WARN_THROTTLE = 2.0
+"""Seconds between repeated warnings of one rejection reason."""
+INTERNAL_ERROR = "internal_error"
+MAP_FILES = ("map", "map_raw")  # filtered, raw: <name>.yaml + <name>.pgm in map_save_dir
+Result = TypeVar("Result")
+ServiceResponse = TypeVar("ServiceResponse", Trigger.Response, SetBool.Response)
+
+
+class StartupError(Exception):
+    """Parameters the node cannot start with."""
+
+
+def write_maps(directory: Path, mapper: OnlineMapper) -> list[Path]:
+    """Write map.{pgm,yaml} (filtered) and map_raw.{pgm,yaml} into ``directory``, creating
+    it if needed; returns the YAML paths.
+
+    Files are written in a fresh folder inside ``directory`` and renamed into place, so an
+    existing entry (even a symlink pointing elsewhere) is replaced, never written through.
+    """
+    directory.mkdir(parents=True, exist_ok=True)
+    output = mapper.config.output
+    with tempfile.TemporaryDirectory(prefix=".saving-", dir=directory) as staging:
+        staged: list[Path] = []
+        for name, values in zip(MAP_FILES, (mapper.filtered_values, mapper.raw_values), strict=True):
+            yaml_path = write_map(
+                Path(staging) / f"{name}.yaml",
+                values,
+                mapper.resolution,
+                mapper.origin,
+                output.mode,
+                output.occupied_thresh,
+                output.free_thresh,
+            )
+            staged += [yaml_path.with_suffix(".pgm"), yaml_path]  # image first: a YAML never dangles
+        for path in staged:
+            os.replace(path, directory / path.name)
+    return [directory / f"{name}.yaml" for name in MAP_FILES]
+
+
+def our_values(parameters: list[Parameter]) -> dict[str, Value]:
+    """Name -> value of the mapper's parameters among ``parameters`` (not rclpy's own)."""
+    return {parameter.name: parameter.value for parameter in parameters if parameter.name in SPECS}
+
+
+class MrfMapperNode(Node):
+    """Online raw and MRF-filtered occupancy grids from laser scans and known poses."""
+
+    def __init__(self, **node_options: Any):
+        """``node_options`` go to rclpy.node.Node (context, cli_args, parameter_overrides...).
+
+        Raises StartupError or rclpy ParameterException for unusable parameters.
+        """
+        super().__init__(NODE_NAME, **node_options)
+        for spec in PARAMETERS:
+            self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
+        self._settings: dict[str, Value] = {
+            spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS
+        }
+        errors = [error for spec in PARAMETERS if (error := spec.check(self._settings[spec.name]))]
+        if errors:
+            raise StartupError("; ".join(errors))
+        settings = self._settings
+        try:
+            mapper = OnlineMapper(params.mapper_config(settings))
+        except ValueError as error:
+            raise StartupError(str(error)) from None
+        synchronizer = ScanSynchronizer(
+            pose_tolerance=float(settings["pose_tolerance"]),
+            max_scan_wait=float(settings["max_scan_wait"]),
+            max_waiting=int(settings["max_waiting_scans"]),
+            buffer_span=float(settings["pose_buffer_span"]),
+        )
+        self.pipeline = ScanPipeline(
+            mapper, synchronizer, params.laser_offset(settings), str(settings["map_frame"])
+        )
+        self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
+        self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
+        self._published_revision: int | None = None
+        self._reported = (0, 0)  # (rejections, internal errors) at the last diagnostics
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._map_pub = self.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        self._map_raw_pub = self.create_publisher(OccupancyGrid, "map_raw", MAP_QOS)
+        self._metadata_pub = self.create_publisher(MapMetaData, "map_metadata", MAP_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
+        self.create_subscription(POSE_MESSAGES[str(settings["pose_type"])], "pose", self._on_pose, POSE_QOS)
+        self.create_service(Trigger, "~/save_map", self._on_save_map)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(SetBool, "~/pause", self._on_pause)
+        self._publish_timer = self.create_timer(float(settings["publish_period"]), self._on_publish_timer)
+        self.create_timer(float(settings["diagnostics_period"]), self._on_diagnostics_timer)
+        self.create_timer(POLL_PERIOD, self._on_poll_timer)
+        self.get_logger().info(
+            f"mapping '{settings['pose_type']}' poses in '{settings['map_frame']}' at "
+            f"{mapper.resolution} m per cell, kernel {settings['kernel_mode']}"
+        )
+
+    @property
+    def mapper(self) -> OnlineMapper:
+        return self.pipeline.mapper
+
+    # -- input ----------------------------------------------------------------------
+    def _on_scan(self, msg: LaserScan) -> None:
+        self._consume(
+            self.pipeline.stats.scans_rejected, lambda: self.pipeline.add_scan_msg(msg, self._now())
+        )
+
+    def _on_pose(self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry) -> None:
+        self._consume(
+            self.pipeline.stats.poses_rejected, lambda: self.pipeline.add_pose_msg(msg, self._now())
+        )
+
+    def _on_poll_timer(self) -> None:
+        self._consume(self.pipeline.stats.scans_rejected, lambda: self.pipeline.poll(self._now()))
+
+    def _consume(self, rejected: Counter[str], action: Callable[[], None]) -> None:
+        """Run a pipeline call; warn about what it rejected; an unexpected exception counts
+        as an ``internal_error`` rejection in ``rejected`` and is logged, never raised."""
+        stats = self.pipeline.stats
+        scans_before, poses_before = stats.scans_rejected.copy(), stats.poses_rejected.copy()
+        try:
+            action()
+        except Exception:
+            rejected[INTERNAL_ERROR] += 1
+            self._log_internal_error("input")
+        for kind, before, after in (
+            ("scan", scans_before, stats.scans_rejected),
+            ("pose", poses_before, stats.poses_rejected),
+        ):
+            for reason in after - before:
+                if reason not in (PAUSED, INTERNAL_ERROR):
+                    self._reason_logger(kind, reason).warning(
+                        f"{kind} rejected: {reason} ({after[reason]} so far)",
+                        throttle_duration_sec=WARN_THROTTLE,
+                    )
+
+    # -- output ---------------------------------------------------------------------
+    def _on_publish_timer(self) -> None:
+        self._guarded("publish", self.publish_maps)
+
+    def publish_maps(self) -> None:
+        """Publish map, map_raw and map_metadata if any cell changed since the last time."""
+        mapper = self.mapper
+        rows, cols = mapper.shape
+        if mapper.revision == self._published_revision or rows * cols == 0:
+            return
+        newest = self.pipeline.stats.newest_integrated_stamp_ns
+        stamp = time_msg(newest if newest is not None else self.get_clock().now().nanoseconds)
+        header = Header(stamp=stamp, frame_id=str(self._settings["map_frame"]))
+        info = map_metadata(mapper.resolution, mapper.origin, mapper.shape, stamp)
+        self._map_pub.publish(occupancy_grid(header, info, mapper.filtered_values))
+        self._map_raw_pub.publish(occupancy_grid(header, info, mapper.raw_values))
+        self._metadata_pub.publish(info)
+        self._published_revision = mapper.revision
+
+    def _on_diagnostics_timer(self) -> None:
+        self._guarded("diagnostics", self.publish_diagnostics)
+
+    def publish_diagnostics(self) -> None:
+        """One DiagnosticStatus: counters since start, pose buffer, timing, map size."""
+        stats = self.pipeline.stats
+        scans_rejected = sum(stats.scans_rejected.values())
+        poses_rejected = sum(stats.poses_rejected.values())
+        internal = sum(self.internal_errors.values())
+        internal += stats.scans_rejected[INTERNAL_ERROR] + stats.poses_rejected[INTERNAL_ERROR]
+        rejections = scans_rejected + poses_rejected - stats.scans_rejected[PAUSED] - internal
+        new_rejections, new_internal = rejections - self._reported[0], internal - self._reported[1]
+        self._reported = (rejections, internal)
+        level, message = DiagnosticStatus.OK, "paused" if self.pipeline.paused else "mapping"
+        if new_internal:
+            level, message = DiagnosticStatus.ERROR, f"{message}; {new_internal} internal errors"
+        elif new_rejections:
+            level, message = DiagnosticStatus.WARN, f"{message}; {new_rejections} inputs rejected"
+        values = pipeline_values(self.pipeline, self.internal_errors)
+        status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
+        stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(diagnostic_array(stamp, status_name, node_name, level, message, values))
+
+    # -- services -------------------------------------------------------------------
+    def _on_save_map(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        return self._answer("save_map", self.save_maps, response)
+
+    def save_maps(self) -> tuple[bool, str]:
+        """Write both maps into map_save_dir; (success, message)."""
+        rows, cols = self.mapper.shape
+        if rows * cols == 0:
+            self.get_logger().warning("nothing to save: the map is empty")
+            return False, "nothing to save: the map is empty"
+        directory = Path(str(self._settings["map_save_dir"]))
+        try:
+            paths = write_maps(directory, self.mapper)
+        except OSError as error:
+            self.get_logger().error(f"cannot save maps in '{directory}': {error}")
+            return False, f"cannot save maps in '{directory}': {error}"
+        message = "saved " + " and ".join(str(path) for path in paths)
+        self.get_logger().info(message)
+        return True, message
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        return self._answer("reset", self.reset_maps, response)
+
+    def reset_maps(self) -> tuple[bool, str]:
+        """Clear both maps (the pose buffer and the counters are kept)."""
+        self.pipeline.reset()
+        self.get_logger().info("both maps cleared")
+        return True, "both maps cleared"
+
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        return self._answer("pause", lambda: self.set_paused(request.data), response)
+
+    def set_paused(self, paused: bool) -> tuple[bool, str]:
+        """While paused, matched scans are dropped (counted as rejected: paused)."""
+        self.pipeline.paused = bool(paused)
+        message = "paused: scans are dropped" if paused else "mapping"
+        self.get_logger().info(message)
+        return True, message
+
+    def _answer(
+        self, where: str, action: Callable[[], tuple[bool, str]], response: ServiceResponse
+    ) -> ServiceResponse:
+        result = self._guarded(where, action)
+        response.success, response.message = result or (False, f"internal error in {where}, see the log")
+        return response
+
+    # -- parameters -----------------------------------------------------------------
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        result = self._guarded("parameters", lambda: self._validate(parameters))
+        return SetParametersResult(successful=False, reason="internal error") if result is None else result
+
+    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
+        """On-set: check every value (ParamSpec.check, core constructors) before any state
+        changes; then, as the last check and the only change made here, swap the kernel
+        (OnlineMapper.set_filter changes nothing if it raises). The rest is applied post-set."""
+        changes = our_values(parameters)
+        for name, value in changes.items():
+            error = SPECS[name].check(value)
+            if error:
+                return SetParametersResult(successful=False, reason=error)
+        candidate = {**self._settings, **changes}
+        try:
+            if changes.keys() & OUTPUT_PARAMETERS:
+                params.output_config(candidate)
+            new_filter = params.filter_config(candidate)
+            if new_filter != self.mapper.config.filter:
+                self.mapper.set_filter(new_filter)
+        except (ValueError, MapCapacityError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        self._guarded("parameters", lambda: self._apply(parameters))
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        """Post-set: use validated values (the kernel was already swapped on-set)."""
+        changed = our_values(parameters)
+        self._settings.update(changed)
+        settings, sync = self._settings, self.pipeline.sync
+        output = params.output_config(settings)
+        if output != self.mapper.config.output:
+            self.mapper.set_output(output)
+        self.pipeline.laser_offset = params.laser_offset(settings)
+        sync.pose_tolerance = float(settings["pose_tolerance"])
+        sync.max_scan_wait = float(settings["max_scan_wait"])
+        if "publish_period" in changed:
+            self._publish_timer.timer_period_ns = round(float(settings["publish_period"]) * 1e9)
+        if changed.keys() & (FILTER_PARAMETERS | OUTPUT_PARAMETERS):
+            self.get_logger().info(f"now {self.mapper.config.filter} and {self.mapper.config.output}")
+
+    # -- helpers --------------------------------------------------------------------
+    def finish(self) -> None:
+        """At shutdown: resolve waiting scans and, with save_on_shutdown, save both maps."""
+        self._guarded("shutdown", self.pipeline.flush)
+        if self._settings["save_on_shutdown"]:
+            self._guarded("shutdown", self.save_maps)
+
+    def _now(self) -> float:
+        """The node clock in seconds (sim time with use_sim_time)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _guarded(self, where: str, action: Callable[[], Result]) -> Result | None:
+        """``action()``; an unexpected exception is counted and logged, never raised."""
+        try:
+            return action()
+        except Exception:
+            self.internal_errors[where] += 1
+            self._log_internal_error(where)
+            return None
+
+    def _log_internal_error(self, where: str) -> None:
+        self._reason_logger("internal", where).error(
+            f"internal error in {where}:\n{traceback.format_exc()}", throttle_duration_sec=WARN_THROTTLE
+        )
+
+    def _reason_logger(self, kind: str, reason: str) -> RcutilsLogger:
+        """A child logger per (kind, reason), e.g. ``mrf_mapper.scan.wrong_frame``, so each
+        reason is throttled on its own."""
+        key = (kind, reason)
+        if key not in self._loggers:
+            self._loggers[key] = self.get_logger().get_child(kind).get_child(reason)
+        return self._loggers[key]
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run mrf_occupancy_ros mrf_mapper``: exits 0 on SIGINT / SIGTERM, 2 on bad parameters.
+
+    Our own signal handlers only ask the spin loop to stop, so the context is still valid
+    while ``finish`` saves (its log lines reach /rosout); a second signal does not cut it short.
+    """
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = MrfMapperNode()
+    except (StartupError, ParameterException) as error:
+        print(f"mrf_mapper: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_CHECK_PERIOD)
+    except ExternalShutdownException:
+        pass
+    finally:
+        node.finish()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

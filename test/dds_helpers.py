@@ -1,0 +1,397 @@
+"""Shared helpers for the node's DDS tests: domain ids, contexts, bounded spinning, message
+builders, a synthetic drive through a square room, and the mapper node under test with the
+core reference it is compared with.
+
+Every process that talks DDS gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own
+ROS_DOMAIN_ID from 40-69 (the node tests' range), set before rclpy.init or before the
+subprocess starts. Every wait is bounded, so a failing test fails instead of hanging.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseStamped,
+    PoseWithCovariance,
+    PoseWithCovarianceStamped,
+    Quaternion,
+)
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Header
+
+from mrf_occupancy_ros import params
+from mrf_occupancy_ros.mapper import OnlineMapper
+from mrf_occupancy_ros.node import POSE_MESSAGES, MrfMapperNode
+from mrf_occupancy_ros.pipeline import ScanPipeline
+from mrf_occupancy_ros.pose_sync import ScanSynchronizer, interpolate
+from mrf_occupancy_ros.scan import LaserScan as CoreScan
+from mrf_occupancy_ros.scan import Pose2D
+
+NODE_DOMAIN_IDS = range(40, 70)
+_free_domain_ids = iter(NODE_DOMAIN_IDS)
+WAIT = 15.0
+"""Seconds any single wait may take before the test fails."""
+RESEND_AFTER = 1.0
+"""A scan published before the node's best-effort reader has matched the probe's writer is
+dropped (the writer may match first); one not received after this many seconds is resent."""
+MAP_QOS = QoSProfile(
+    depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
+)
+INPUT_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+ROOM_HALF_WIDTH = 2.0
+"""The synthetic room's walls are at x, y = +-2 m (map frame)."""
+
+
+def next_domain_id() -> int:
+    """A ROS_DOMAIN_ID no other node test in this pytest run has used."""
+    try:
+        return next(_free_domain_ids)
+    except StopIteration:
+        raise RuntimeError("node tests ran out of ROS_DOMAIN_IDs 40-69") from None
+
+
+def dds_environment(domain_id: int) -> dict[str, str]:
+    """The environment of a process that may talk DDS on ``domain_id`` only, on loopback."""
+    env = dict(os.environ)
+    env.update(
+        ROS_DOMAIN_ID=str(domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        AMENT_PREFIX_PATH=sys.prefix,
+        PYTHONUNBUFFERED="1",
+    )
+    return env
+
+
+@contextmanager
+def ros_context(domain_id: int) -> Iterator[Context]:
+    """An initialised rclpy context of its own on ``domain_id`` (no signal handlers)."""
+    names = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "AMENT_PREFIX_PATH")
+    saved = {name: os.environ.get(name) for name in names}
+    environment = dds_environment(domain_id)
+    os.environ.update({name: environment[name] for name in names})
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+class Inbox:
+    """Every message received on one topic, in order."""
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile | int = 10):
+        self.messages: list[Any] = []
+        self.subscription = node.create_subscription(msg_type, topic, self.messages.append, qos)
+
+    @property
+    def latest(self) -> Any:
+        return self.messages[-1]
+
+
+class Harness:
+    """One executor spinning the nodes under test and a probe node, from the test's thread."""
+
+    def __init__(self, context: Context, *nodes: Node):
+        self.context = context
+        self.executor = SingleThreadedExecutor(context=context)
+        self.probe = Node("probe", context=context)
+        self.nodes = [*nodes, self.probe]
+        self._publishers: dict[str, Any] = {}
+        for node in self.nodes:
+            self.executor.add_node(node)
+
+    def spin_until(self, condition: Callable[[], bool], what: str, timeout: float = WAIT) -> None:
+        """Spin until ``condition()``; fail the test after ``timeout`` seconds."""
+        if not self.wait(condition, timeout):
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def wait(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``condition()`` (True) or for ``timeout`` seconds (False)."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def publisher(self, msg_type: type, topic: str, qos: QoSProfile = INPUT_QOS) -> Any:
+        """The probe's publisher on ``topic`` (made with ``qos`` on first use, reliable by
+        default), once it has matched a subscriber."""
+        if topic not in self._publishers:
+            publisher = self.probe.create_publisher(msg_type, topic, qos)
+            self.spin_until(lambda: publisher.get_subscription_count() > 0, f"a subscriber on {topic}")
+            self._publishers[topic] = publisher
+        return self._publishers[topic]
+
+    def inbox(self, msg_type: type, topic: str, qos: QoSProfile | int = 10) -> Inbox:
+        return Inbox(self.probe, msg_type, topic, qos)
+
+    def call(self, srv_type: type, name: str, request: Any) -> Any:
+        """Call a service and return its response."""
+        client = self.probe.create_client(srv_type, name)
+        self.spin_until(client.service_is_ready, f"service {name}")
+        future = client.call_async(request)
+        self.spin_until(future.done, f"the response of {name}")
+        self.probe.destroy_client(client)
+        return future.result()
+
+    def set_parameters(self, node_name: str, **values: Any) -> list[SetParametersResult]:
+        """Set parameters through ``<node>/set_parameters``, as ``ros2 param set`` does."""
+        request = SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()]
+        )
+        return list(self.call(SetParameters, f"/{node_name}/set_parameters", request).results)
+
+    def close(self) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+
+
+def grid_array(msg: Any) -> np.ndarray:
+    """An OccupancyGrid's values as int8 (rows = height, row 0 = lowest y)."""
+    return np.frombuffer(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+
+
+def stamp_msg(seconds: float) -> Time:
+    whole = math.floor(seconds)
+    return Time(sec=whole, nanosec=round((seconds - whole) * 1e9))
+
+
+def quaternion(yaw: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def pose_msg(pose_type: str, stamp: float, pose: Pose2D, frame: str = "map") -> Any:
+    """The base pose as a PoseStamped, PoseWithCovarianceStamped or Odometry message."""
+    header = Header(stamp=stamp_msg(stamp), frame_id=frame)
+    geometry = Pose(position=Point(x=pose.x, y=pose.y, z=0.0), orientation=quaternion(pose.yaw))
+    if pose_type == "geometry_msgs/msg/PoseStamped":
+        return PoseStamped(header=header, pose=geometry)
+    if pose_type == "geometry_msgs/msg/PoseWithCovarianceStamped":
+        return PoseWithCovarianceStamped(header=header, pose=PoseWithCovariance(pose=geometry))
+    if pose_type == "nav_msgs/msg/Odometry":
+        return Odometry(header=header, child_frame_id="base_link", pose=PoseWithCovariance(pose=geometry))
+    raise ValueError(f"unknown pose type {pose_type}")
+
+
+def room_ranges(laser: Pose2D, angles: np.ndarray) -> np.ndarray:
+    """Distances (m) from ``laser`` to the room's walls along map-frame beam ``angles``."""
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    position = np.array([laser.x, laser.y])
+    with np.errstate(divide="ignore"):
+        to_wall = (np.sign(directions) * ROOM_HALF_WIDTH - position) / directions
+    return np.min(np.where(directions != 0.0, to_wall, np.inf), axis=1)
+
+
+def scan_msg(stamp: float, scan: CoreScan, frame: str = "laser") -> LaserScan:
+    """A sensor_msgs/LaserScan holding exactly ``scan`` (whose floats are float32 values)."""
+    msg = LaserScan(
+        header=Header(stamp=stamp_msg(stamp), frame_id=frame),
+        angle_min=scan.angle_min,
+        angle_max=scan.angle_max,
+        angle_increment=scan.angle_increment,
+        range_min=scan.range_min,
+        range_max=scan.range_max,
+    )
+    msg.ranges = array.array("f", scan.ranges.astype(np.float32).tobytes())
+    return msg
+
+
+@dataclass(frozen=True)
+class Drive:
+    """A synthetic run around the room: base poses in the map frame and laser scans."""
+
+    pose_stamps: list[float]
+    poses: list[Pose2D]  # of the base
+    scan_stamps: list[float]
+    scans: list[CoreScan]
+    scan_base_poses: list[Pose2D]  # the base at each scan's stamp
+
+    def pose_msgs(self, pose_type: str = "geometry_msgs/msg/PoseStamped") -> list[Any]:
+        return [pose_msg(pose_type, t, p) for t, p in zip(self.pose_stamps, self.poses, strict=True)]
+
+    def scan_msgs(self) -> list[LaserScan]:
+        return [scan_msg(t, s) for t, s in zip(self.scan_stamps, self.scans, strict=True)]
+
+
+def drive(
+    count: int = 20,
+    laser_offset: Pose2D | None = None,
+    between_poses: bool = True,
+    start: float = 1000.0,
+    period: float = 0.1,
+    beams: int = 121,
+    seed: int = 7,
+) -> Drive:
+    """``count`` poses on a circle of 0.6 m radius; one scan per pose (at the pose's stamp)
+    or, with ``between_poses``, half way between consecutive poses (count - 1 scans)."""
+    rng = np.random.default_rng(seed)
+    laser_offset = laser_offset or Pose2D(0.0, 0.0, 0.0)
+    pose_stamps = [start + period * i for i in range(count)]
+    turn = [0.2 * i for i in range(count)]
+    poses = [Pose2D(0.6 * math.cos(a), 0.6 * math.sin(a), a + math.pi / 2.0) for a in turn]
+    if between_poses:
+        scan_stamps = [start + period * (i + 0.5) for i in range(count - 1)]
+        scan_base = [interpolate(poses[i], poses[i + 1], 0.5) for i in range(count - 1)]
+    else:
+        scan_stamps, scan_base = list(pose_stamps), list(poses)
+    angle_min = float(np.float32(-0.75 * math.pi))
+    increment = float(np.float32(1.5 * math.pi / (beams - 1)))
+    angle_max = float(np.float32(angle_min + increment * (beams - 1)))
+    scans = []
+    for base in scan_base:
+        laser = base.compose(laser_offset)
+        angles = laser.yaw + angle_min + increment * np.arange(beams)
+        ranges = room_ranges(laser, angles) + rng.normal(0.0, 0.01, beams)
+        ranges[rng.random(beams) < 0.05] = np.inf  # some beams without a return
+        scans.append(
+            CoreScan(ranges.astype(np.float32), angle_min, angle_max, increment, float(np.float32(0.05)), 8.0)
+        )
+    return Drive(pose_stamps, poses, scan_stamps, scans, scan_base)
+
+
+# -- the mapper node under test ------------------------------------------------------
+FAST = {"resolution": 0.1, "publish_period": 0.05, "diagnostics_period": 0.1}
+"""Small maps, quick publications: the overrides every node of these tests starts with."""
+BYTES_PER_CELL = 4 + 4 + 1 + 1 + 1 + 1  # raw, filtered (float32), two known masks, two value layers
+
+Launcher = Callable[..., tuple[MrfMapperNode, Harness]]
+
+
+@contextmanager
+def node_launcher() -> Iterator[Launcher]:
+    """``start(cli_args=None, fast=True, **overrides)`` makes mapper nodes (with the FAST
+    overrides unless ``fast`` is False) in a context of its own; all torn down on exit."""
+    harnesses: list[Harness] = []
+    with ros_context(next_domain_id()) as context:
+
+        def start(
+            cli_args: list[str] | None = None, fast: bool = True, **overrides: Any
+        ) -> tuple[MrfMapperNode, Harness]:
+            values = {**(FAST if fast else {}), **overrides}
+            node = MrfMapperNode(
+                context=context,
+                cli_args=cli_args,
+                parameter_overrides=[Parameter(name, value=value) for name, value in values.items()],
+            )
+            harnesses.append(Harness(context, node))
+            return node, harnesses[-1]
+
+        try:
+            yield start
+        finally:
+            for harness in harnesses:
+                harness.close()
+
+
+def settings(**overrides: Any) -> dict[str, Any]:
+    return {**params.defaults(), **FAST, **overrides}
+
+
+def core_pipeline(values: dict[str, Any], pose_msgs: list[Any], scan_msgs: list[Any]) -> ScanPipeline:
+    """The core's result on the same messages: every pose first, then the scans in order."""
+    mapper = OnlineMapper(params.mapper_config(values))
+    sync = ScanSynchronizer(values["pose_tolerance"], values["max_scan_wait"], values["max_waiting_scans"])
+    pipeline = ScanPipeline(mapper, sync, params.laser_offset(values), values["map_frame"])
+    for msg in pose_msgs:
+        pipeline.add_pose_msg(msg, 0.0)
+    for msg in scan_msgs:
+        pipeline.add_scan_msg(msg, 0.0)
+    return pipeline
+
+
+def send(node: MrfMapperNode, harness: Harness, msgs: list[Any], topic: str) -> None:
+    """Publish ``msgs`` on ``topic`` (scan or pose), each after the node handled the last."""
+    stats = node.pipeline.stats
+    received = (lambda: stats.scans_received) if topic == "scan" else (lambda: stats.poses_received)
+    msg_type = LaserScan if topic == "scan" else POSE_MESSAGES[node.get_parameter("pose_type").value]
+    publisher = harness.publisher(msg_type, topic)
+    for msg in msgs:
+        before, deadline = received(), time.monotonic() + WAIT
+        publisher.publish(msg)
+        while not harness.wait(lambda before=before: received() > before, RESEND_AFTER):
+            assert time.monotonic() < deadline, f"the node received no {topic} within {WAIT} s"
+            publisher.publish(msg)  # lost: sent before the node's best-effort reader matched
+
+
+def latched_maps(harness: Harness, stamp: Any) -> dict[str, Any]:
+    """map, map_raw and map_metadata as a subscriber joining now gets them, once the node
+    has published the map stamped ``stamp``."""
+    watcher = harness.inbox(OccupancyGrid, "map", MAP_QOS)
+    harness.spin_until(lambda: watcher.messages and watcher.latest.header.stamp == stamp, "the final map")
+    harness.probe.destroy_subscription(watcher.subscription)
+    late = {
+        "map": harness.inbox(OccupancyGrid, "map", MAP_QOS),
+        "map_raw": harness.inbox(OccupancyGrid, "map_raw", MAP_QOS),
+        "map_metadata": harness.inbox(MapMetaData, "map_metadata", MAP_QOS),
+    }
+    harness.spin_until(lambda: all(inbox.messages for inbox in late.values()), "the latched maps")
+    return {topic: inbox.latest for topic, inbox in late.items()}
+
+
+def assert_maps_equal(maps: dict[str, Any], mapper: OnlineMapper, stamp: Any, frame: str = "map") -> None:
+    """Published grids and metadata equal ``mapper``'s, cell for cell."""
+    rows, cols = mapper.shape
+    for topic, values in (("map", mapper.filtered_values), ("map_raw", mapper.raw_values)):
+        grid = maps[topic]
+        assert (grid.header.frame_id, grid.header.stamp) == (frame, stamp)
+        assert grid.info == maps["map_metadata"]
+        np.testing.assert_array_equal(grid_array(grid), values, err_msg=topic)
+    info = maps["map_metadata"]
+    assert (info.height, info.width) == (rows, cols)
+    assert (info.origin.position.x, info.origin.position.y) == mapper.origin
+    assert info.origin.orientation.w == 1.0
+    assert info.resolution == pytest.approx(mapper.resolution, rel=1e-7)
+    assert info.map_load_time == stamp
+
+
+def stamp_of(run: Any) -> Any:
+    """The stamp of the run's last scan (= of the final map)."""
+    return run.scan_msgs()[-1].header.stamp
+
+
+def snapshot(mapper: OnlineMapper) -> dict[str, Any]:
+    """Every layer's bytes, the grid's window and the revision: equal means bit-for-bit."""
+    layers = {name: layer.tobytes() for name, layer in mapper.grid.layers.items()}
+    return {**layers, "box": mapper.grid.box, "revision": mapper.revision}
+
+
+def assert_nontrivial(values: np.ndarray) -> None:
+    assert {-1, 0, 100} <= set(np.unique(values).tolist()), "the map should hold free, occupied and unknown"

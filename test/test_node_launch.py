@@ -1,0 +1,108 @@
+"""launch/mrf_mapper.launch.py without ``launch`` (not installable here): the file is run
+against minimal stand-ins of launch / launch_ros that record what it builds, with the
+package's data files installed by setup.py into a temporary prefix.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+LAUNCH_FILE = REPO / "launch" / "mrf_mapper.launch.py"
+
+
+TOPICS = ("scan", "pose", "map", "map_raw")
+
+
+class Recorded:
+    """A stand-in action: remembers what it was constructed with."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        self.args, self.kwargs = args, kwargs
+
+
+@dataclass(frozen=True)
+class LaunchConfiguration:
+    variable_name: str
+
+
+@pytest.fixture
+def installed_prefix(tmp_path: Path) -> Path:
+    """share/ of the package as setup.py installs it (data files only)."""
+    prefix = tmp_path / "install"
+    subprocess.run(
+        [sys.executable, "setup.py", "-q", "install_data", "--install-dir", str(prefix)],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+    )
+    return prefix
+
+
+@pytest.fixture
+def launch_stand_ins(monkeypatch: pytest.MonkeyPatch) -> dict[str, type]:
+    classes = {
+        name: type(name, (Recorded,), {}) for name in ("LaunchDescription", "DeclareLaunchArgument", "Node")
+    }
+    modules = {
+        "launch": {"LaunchDescription": classes["LaunchDescription"]},
+        "launch.actions": {"DeclareLaunchArgument": classes["DeclareLaunchArgument"]},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": classes["Node"]},
+    }
+    for name, attributes in modules.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attributes)
+        monkeypatch.setitem(sys.modules, name, module)
+    return classes
+
+
+def test_launch_file_is_valid_python_with_the_entry_point() -> None:
+    tree = ast.parse(LAUNCH_FILE.read_text(), filename=str(LAUNCH_FILE))
+    functions = [node.name for node in tree.body if isinstance(node, ast.FunctionDef)]
+    assert "generate_launch_description" in functions
+    compile(tree, str(LAUNCH_FILE), "exec")
+
+
+def test_launch_starts_the_installed_node_with_the_installed_params_file(
+    installed_prefix: Path, launch_stand_ins: dict[str, type], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(installed_prefix))
+    share = installed_prefix / "share" / "mrf_occupancy_ros"
+    assert (share / "launch" / LAUNCH_FILE.name).is_file()  # setup.py installs the launch file
+
+    namespace: dict[str, Any] = {"__file__": str(share / "launch" / LAUNCH_FILE.name)}
+    exec(compile(LAUNCH_FILE.read_text(), str(LAUNCH_FILE), "exec"), namespace)
+    description = namespace["generate_launch_description"]()
+    assert isinstance(description, launch_stand_ins["LaunchDescription"])
+    (entities,) = description.args
+    arguments = {
+        a.args[0]: a.kwargs for a in entities if isinstance(a, launch_stand_ins["DeclareLaunchArgument"])
+    }
+    (node,) = [entity for entity in entities if isinstance(entity, launch_stand_ins["Node"])]
+
+    assert set(arguments) == {"params_file", "use_sim_time", *(f"{topic}_topic" for topic in TOPICS)}
+    assert all(kwargs.get("description") for kwargs in arguments.values())
+    params_file = Path(arguments["params_file"]["default_value"])
+    assert params_file == share / "config" / "mrf_mapper.yaml" and params_file.is_file()
+    assert list(yaml.safe_load(params_file.read_text())) == [node.kwargs["name"]]
+
+    setup_py = (REPO / "setup.py").read_text()
+    assert node.kwargs["package"] == "mrf_occupancy_ros"
+    assert f'"{node.kwargs["executable"]} = mrf_occupancy_ros.node:main"' in setup_py
+    assert node.kwargs["parameters"][0] == LaunchConfiguration("params_file")
+    assert node.kwargs["parameters"][1] == {"use_sim_time": LaunchConfiguration("use_sim_time")}
+    assert dict(node.kwargs["remappings"]) == {
+        topic: LaunchConfiguration(f"{topic}_topic") for topic in TOPICS
+    }
+    assert [arguments[f"{topic}_topic"]["default_value"] for topic in TOPICS] == list(TOPICS)
