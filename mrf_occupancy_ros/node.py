@@ -46,8 +46,7 @@ from .grid import MapCapacityError
 from .map_io import write_map
 from .mapper import OnlineMapper
 from .params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
-from .pipeline import PAUSED, ScanPipeline
-from .pose_sync import ScanSynchronizer
+from .pipeline import PAUSED, pipeline_from_params
 from .ros_messages import (
     diagnostic_array,
     map_metadata,
@@ -141,15 +140,7 @@ class MrfMapperNode(Node):
             mapper = OnlineMapper(params.mapper_config(settings))
         except ValueError as error:
             raise StartupError(str(error)) from None
-        synchronizer = ScanSynchronizer(
-            pose_tolerance=float(settings["pose_tolerance"]),
-            max_scan_wait=float(settings["max_scan_wait"]),
-            max_waiting=int(settings["max_waiting_scans"]),
-            buffer_span=float(settings["pose_buffer_span"]),
-        )
-        self.pipeline = ScanPipeline(
-            mapper, synchronizer, params.laser_offset(settings), str(settings["map_frame"])
-        )
+        self.pipeline = pipeline_from_params(mapper, settings)
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
         self._published_revision: int | None = None

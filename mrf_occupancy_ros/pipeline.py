@@ -18,6 +18,7 @@ import numpy as np
 
 from .mapper import OnlineMapper
 from .messages import check_frame, header_stamp, header_stamp_ns, pose_from_msg, scan_from_msg
+from .params import Value, laser_offset
 from .pose_sync import Matched, ScanSynchronizer, Unmatched
 from .scan import LaserScan, Pose2D, ScanRejected, validate_scan
 
@@ -133,3 +134,14 @@ class ScanPipeline:
             self.stats.scans_integrated += 1
             newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
             self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
+
+
+def pipeline_from_params(mapper: OnlineMapper, values: dict[str, Value]) -> ScanPipeline:
+    """A ScanPipeline with the synchroniser, laser offset and frame the parameters give."""
+    synchronizer: ScanSynchronizer[StampedScan] = ScanSynchronizer(
+        pose_tolerance=float(values["pose_tolerance"]),
+        max_scan_wait=float(values["max_scan_wait"]),
+        max_waiting=int(values["max_waiting_scans"]),
+        buffer_span=float(values["pose_buffer_span"]),
+    )
+    return ScanPipeline(mapper, synchronizer, laser_offset(values), str(values["map_frame"]))
