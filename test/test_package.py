@@ -128,14 +128,13 @@ def test_installed_mapper_comes_up_and_stops_cleanly(install: Path) -> None:
     rclpy.init(context=context)
     try:
         probe = rclpy.create_node("package_probe", context=context)
-        deadline = time.monotonic() + 30.0
-        names: list[str] = []
-        while time.monotonic() < deadline and "mrf_mapper" not in names:
+        deadline = time.monotonic() + 60.0
+        services: dict[str, list[str]] = {}
+        while time.monotonic() < deadline and "/mrf_mapper/save_map" not in services:
             assert process.poll() is None, process.communicate()[0]
             time.sleep(0.2)
-            names = probe.get_node_names()
-        assert "mrf_mapper" in names
-        services = dict(probe.get_service_names_and_types())
+            services = dict(probe.get_service_names_and_types())
+        assert "mrf_mapper" in probe.get_node_names()
         assert services.get("/mrf_mapper/save_map") == ["std_srvs/srv/Trigger"]
         probe.destroy_node()
     finally:

@@ -1,0 +1,221 @@
+"""``mrf_replay``: map recorded rosbag2 bags with the node's own code, and write the maps.
+
+    mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T] [--pose-topic T]
+               [--jobs N] [--live [--rate R]]
+
+BAG is a rosbag2 directory, an .mcap or a .db3 file. With no BAG, the bundled corridor
+bag (the paper's experiment) is replayed with its parameters. Offline (the default),
+scans and poses go through pipeline.ScanPipeline with bag time as the clock; with
+``--live`` the installed ``mrf_mapper`` node maps them over DDS instead (live_replay).
+Outputs go to DIR (default ./mrf_output): see replay_outputs. Errors are one line on
+stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from .bag_io import BagError
+from .bag_mapping import BagPlan, MappingResult, ReplayError, map_bags, plan_bag
+from .grid import MapCapacityError
+from .params import ParamsError, Value, defaults, load_params_file, mapper_config
+from .pipeline import PipelineStats
+from .replay_outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
+
+PACKAGE = "mrf_occupancy_ros"
+DEFAULT_BAG = "corridor"
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+"""The source checkout this module runs from (if it is one: it has package.xml)."""
+
+
+def package_share(*parts: str, source_root: Path = SOURCE_ROOT) -> Path | None:
+    """A file of the package's share folder: in the source checkout this module runs from,
+    else under ``<prefix>/share/mrf_occupancy_ros`` of the first AMENT_PREFIX_PATH prefix
+    that has the package (as ament_index finds it)."""
+    source = source_root.joinpath(*parts)
+    if (source_root / "package.xml").is_file() and source.exists():
+        return source
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        marker = Path(prefix, "share", "ament_index", "resource_index", "packages", PACKAGE)
+        candidate = Path(prefix, "share", PACKAGE, *parts)
+        if marker.is_file():
+            return candidate if candidate.exists() else None
+    return None
+
+
+def bundled_bag(name: str = DEFAULT_BAG, source_root: Path = SOURCE_ROOT) -> tuple[Path, Path]:
+    """The bundled bag ``name`` and its params file; raises ReplayError if not installed."""
+    bag = package_share("bags", name, source_root=source_root)
+    params = package_share("bags", f"{name}_params.yaml", source_root=source_root)
+    if bag is None or params is None:
+        raise ReplayError(f"the bundled bag '{name}' is in neither the source tree nor AMENT_PREFIX_PATH")
+    return bag, params
+
+
+class Progress:
+    """A progress bar of scans read, on a terminal, redrawn at most 10 times a second."""
+
+    def __init__(self, total: int, stream: TextIO, enabled: bool):
+        self.total = max(total, 1)
+        self.stream = stream
+        self.enabled = enabled
+        self.started = time.perf_counter()
+        self._drawn = 0.0
+
+    def __call__(self, done: int) -> None:
+        now = time.perf_counter()
+        if self.enabled and (now - self._drawn >= 0.1 or done >= self.total):
+            self._drawn = now
+            filled = min(30, 30 * done // self.total)
+            rate = done / max(now - self.started, 1e-9)
+            bar = "#" * filled + "." * (30 - filled)
+            self.stream.write(f"\r[{bar}] {done}/{self.total} scans  {rate:,.0f} scans/s")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="mrf_replay",
+        description="Map recorded rosbag2 bags with the mapper node's own code and write the maps.",
+        epilog="Writes map_raw.pgm/.yaml, map_filtered.pgm/.yaml, maps.png, maps.mcap and summary.json "
+        "into --out. With no BAG: the bundled corridor bag with its parameters.",
+    )
+    parser.add_argument("bags", nargs="*", type=Path, metavar="BAG", help="rosbag2 directory, .mcap or .db3")
+    parser.add_argument("--params", type=Path, help="ROS 2 params file (mrf_mapper: ros__parameters:)")
+    parser.add_argument("--out", type=Path, default=Path("mrf_output"), help="output folder (./mrf_output)")
+    parser.add_argument("--scan-topic", default="/scan", help="LaserScan topic (/scan)")
+    parser.add_argument("--pose-topic", help="pose topic (default /pose, else /odom)")
+    parser.add_argument("--truth-topic", default="/ground_truth", help="ground-truth OccupancyGrid topic")
+    parser.add_argument("--jobs", type=int, default=1, help="map bags in N parallel processes (no clamping)")
+    parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
+    parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    if not args.rate > 0.0:
+        parser.error("--rate must be > 0")
+    return args
+
+
+def load_values(args: argparse.Namespace) -> tuple[list[Path], dict[str, Value], str]:
+    """The bags, the parameter values and where the values came from."""
+    bags, params = list(args.bags), args.params
+    if not bags:
+        bag, bundled_params = bundled_bag()
+        bags = [bag]
+        params = params or bundled_params
+    if params is None:
+        return bags, defaults(), "defaults"
+    return bags, load_params_file(params), str(params)
+
+
+def offline_summary(result: MappingResult, jobs: int) -> dict[str, Any]:
+    runs = result.runs
+    scans = sum(r.stats.scans_received for r in runs)
+    return {
+        "mode": "offline",
+        "bags": [_bag_entry(r.plan, r.stats, r.seconds) for r in runs],
+        "scans_read": scans,
+        "scans_integrated": sum(r.stats.scans_integrated for r in runs),
+        "scans_rejected": counts([r.stats.scans_rejected for r in runs]),
+        "poses_read": sum(r.stats.poses_received for r in runs),
+        "poses_rejected": counts([r.stats.poses_rejected for r in runs]),
+        "wall_seconds": round(result.seconds, 4),
+        "scans_per_second": round(scans / result.seconds, 1) if result.seconds > 0 else None,
+        "jobs": jobs,
+        "combine": result.combine,
+        "timeline_messages": result.timeline_messages,
+        "notes": result.notes,
+    }
+
+
+def _bag_entry(plan: BagPlan, stats: PipelineStats, seconds: float) -> dict[str, Any]:
+    return {
+        "path": str(plan.path),
+        "scan_topic": plan.scan_topic,
+        "pose_topic": plan.pose_topic,
+        "pose_type": plan.pose_type,
+        "truth_topic": plan.truth_topic,
+        "scans_read": stats.scans_received,
+        "scans_integrated": stats.scans_integrated,
+        "scans_rejected": dict(sorted(stats.scans_rejected.items())),
+        "poses_read": stats.poses_received,
+        "poses_rejected": dict(sorted(stats.poses_rejected.items())),
+        "seconds": round(seconds, 4),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    bags, values, params_source = load_values(args)
+    mapper_config(values)  # fail early on a parameter set the core cannot use
+    plans = [plan_bag(path, args.scan_topic, args.pose_topic, args.truth_topic) for path in bags]
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ReplayError(f"cannot create {out}: {error.strerror}") from None
+    if args.live:
+        from .live_replay import live_replay  # rclpy is needed only here
+
+        summary, maps, truth, views = live_replay(plans, values, args, out)
+    else:
+        show = sys.stderr.isatty() and not args.no_progress
+        progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
+        result = map_bags(plans, values, args.jobs, out / "maps.mcap", progress)
+        progress.close()
+        for note in result.notes:
+            print(f"mrf_replay: note: {note}", file=sys.stderr)
+        mapper = result.mapper
+        maps = FinalMaps(
+            mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
+            mapper.raw, mapper.filtered,
+        )  # fmt: skip
+        summary, truth, views = offline_summary(result, args.jobs), result.truth, result.views
+    summary["map"] = map_summary(maps)
+    summary["parameters_from"] = params_source
+    summary["parameters"] = values
+    summary["metrics"] = None
+    if truth is not None:
+        started = time.perf_counter()
+        try:
+            summary["metrics"] = compute_metrics(maps, truth, views)
+            summary["metrics_seconds"] = round(time.perf_counter() - started, 4)
+        except ValueError as error:
+            summary["metrics_skipped"] = str(error)
+            print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
+    written = [*write_map_files(out, maps, values), out / "maps.mcap", write_summary(out, summary)]
+    rate = summary.get("scans_per_second")
+    print(
+        f"mrf_replay: {summary['scans_integrated']}/{summary['scans_read']} scans integrated"
+        + (f" ({rate:,.0f} scans/s)" if rate else "")
+        + f"; wrote {', '.join(p.name for p in written)} to {out}"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except (ReplayError, BagError, ParamsError, MapCapacityError, ValueError, OSError) as error:
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"mrf_replay: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mrf_replay: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""mrf_replay offline: outputs, the paper's numbers, multi-bag sums, --jobs, errors."""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+from mrf_occupancy_ros.bag_io import BagReader, grid_values
+from mrf_occupancy_ros.bag_mapping import map_bags, plan_bag
+from mrf_occupancy_ros.filtering import filter_map
+from mrf_occupancy_ros.map_io import read_pgm
+from mrf_occupancy_ros.params import load_params_file
+from mrf_occupancy_ros.replay import Progress, bundled_bag, main, package_share
+from mrf_occupancy_ros.sim_cli import simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+CORRIDOR = ROOT / "bags" / "corridor"
+CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
+REPLAY = next(
+    path
+    for path in (
+        Path(sys.prefix, "lib", "mrf_occupancy_ros", "mrf_replay"),
+        Path(sys.prefix, "bin", "mrf_replay"),
+    )
+    if path.is_file()
+)  # where colcon's setup.cfg puts scripts, or where pip puts them
+
+
+@pytest.fixture(scope="module")
+def corridor_run(tmp_path_factory):
+    """``mrf_replay`` with no bag (the bundled corridor), as `make run` does."""
+    out = tmp_path_factory.mktemp("replay") / "out"
+    assert main(["--out", str(out), "--no-progress"]) == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def final_grids(timeline: Path) -> dict[str, np.ndarray]:
+    last = {}
+    with BagReader(timeline) as reader:
+        for message in reader.messages():
+            last[message.topic] = grid_values(message.message)
+    return last
+
+
+def test_no_argument_replays_the_bundled_corridor_with_its_parameters(corridor_run):
+    out, summary = corridor_run
+    assert summary["bags"][0]["path"] == str(CORRIDOR)
+    assert summary["parameters_from"] == str(CORRIDOR_PARAMS)
+    assert summary["parameters"]["resolution"] == 0.1
+    assert (summary["scans_read"], summary["scans_integrated"], summary["scans_rejected"]) == (96, 96, {})
+    assert summary["poses_read"] == 392 and summary["combine"] == "one bag"
+    assert summary["scans_per_second"] > 0 and summary["wall_seconds"] > 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "map_filtered.pgm", "map_filtered.yaml", "map_raw.pgm", "map_raw.yaml", "maps.mcap", "maps.png",
+        "summary.json",
+    ]  # fmt: skip
+
+
+def test_map_files_hold_the_final_maps_of_the_timeline(corridor_run):
+    out, summary = corridor_run
+    grids = final_grids(out / "maps.mcap")
+    for name, topic in (("map_raw", "/map_raw"), ("map_filtered", "/map")):
+        metadata = yaml.safe_load((out / f"{name}.yaml").read_text())
+        assert metadata["image"] == f"{name}.pgm" and metadata["resolution"] == 0.1
+        assert metadata["origin"][:2] == summary["map"]["origin"]
+        pixels = read_pgm(out / f"{name}.pgm")[::-1]
+        values = grids[topic]
+        assert pixels.shape == values.shape == (summary["map"]["rows"], summary["map"]["cols"])
+        np.testing.assert_array_equal(pixels == 0, values == 100)
+        np.testing.assert_array_equal(pixels == 254, values == 0)
+    assert np.count_nonzero(grids["/map_raw"] >= 0) == summary["map"]["known_cells_raw"]
+    png = (out / "maps.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 1000
+
+
+def test_timeline_publishes_every_period_of_bag_time_only_when_changed(corridor_run):
+    out, summary = corridor_run
+    with (out / "maps.mcap").open("rb") as stream:
+        records = [(c.topic, m.log_time) for _, c, m in make_reader(stream).iter_messages()]
+    assert len(records) == summary["timeline_messages"]
+    times = sorted({t for _, t in records})
+    assert {topic for topic, _ in records} == {"/map", "/map_raw"}
+    assert all(sum(1 for _, t2 in records if t2 == t) == 2 for t in times)  # map and map_raw together
+    gaps = np.diff(times) / 1e9
+    np.testing.assert_allclose(gaps, np.round(gaps))  # on the 1 s publish clock
+    assert 19 <= len(times) <= 21  # the 19 s drive: once a second while the map changes
+    with BagReader(out / "maps.mcap") as reader:
+        stamps = [m.message.header.stamp for m in reader.messages(["/map"])]
+    last_scan = max(
+        m.message.header.stamp.sec + 1e-9 * m.message.header.stamp.nanosec
+        for m in BagReader(CORRIDOR).messages(["/scan"])
+    )
+    assert stamps[-1].sec + 1e-9 * stamps[-1].nanosec == pytest.approx(last_scan, abs=1e-6)
+
+
+def test_the_corridor_reproduces_the_papers_result(corridor_run):
+    """Fig. 5: the raw map is noisy; the filter removes the noise from free space and lowers
+    the Brier score, and (not in the paper) erodes the walls. Numbers as in docs/replay.md."""
+    _, summary = corridor_run
+    raw, filtered = summary["metrics"]["raw"], summary["metrics"]["filtered"]
+    assert raw["observable_cells"] == filtered["observable_cells"] == 913
+    assert raw["speckle_rate"] == pytest.approx(2 / 510) and filtered["speckle_rate"] == 0.0
+    assert raw["false_occupied_rate"] == pytest.approx(44 / 715) and filtered["false_occupied_rate"] == 0.0
+    assert raw["brier"] == pytest.approx(0.1304, abs=5e-4) and filtered["brier"] == pytest.approx(
+        0.0926, abs=5e-4
+    )
+    assert raw["free_recall"] == pytest.approx(0.8713, abs=5e-4)
+    assert filtered["free_recall"] == pytest.approx(0.9385, abs=5e-4)
+    assert raw["wall_recall"] == pytest.approx(1 / 3, abs=5e-4)
+    assert filtered["wall_recall"] == pytest.approx(0.0909, abs=5e-4)
+
+
+def sum_and_parallel(tmp_path, clamp=False):
+    simulate("corridor", tmp_path / "a", seed=11)
+    simulate("corridor", tmp_path / "b", seed=12, pose_type="odom")
+    values = load_params_file(CORRIDOR_PARAMS)
+    values["clamp"] = clamp
+    plans = [plan_bag(tmp_path / name, "/scan", None, "/ground_truth") for name in "ab"]
+    return plans, values
+
+
+def test_jobs_sum_per_bag_maps_bit_for_bit_and_the_sum_is_additive(tmp_path):
+    plans, values = sum_and_parallel(tmp_path)
+    assert [p.pose_topic for p in plans] == ["/pose", "/odom"]  # found without --pose-topic
+    serial = map_bags(plans, values, jobs=1)
+    parallel = map_bags(plans, values, jobs=2)
+    assert serial.combine == "sum of 2 per-bag maps" and "parallel" in parallel.combine
+    for layer in ("raw", "filtered", "observed", "filtered_known", "raw_values", "filtered_values"):
+        np.testing.assert_array_equal(getattr(serial.mapper, layer), getattr(parallel.mapper, layer))
+    assert serial.mapper.origin == parallel.mapper.origin
+    alone = [map_bags([plan], values).mapper for plan in plans]
+    assert sum(run.stats.scans_integrated for run in serial.runs) == 2 * 96
+    total = np.zeros(serial.mapper.shape)
+    for mapper in alone:  # L = L_a + L_b on the common lattice
+        x0 = round((mapper.origin[0] - serial.mapper.origin[0]) / 0.1)
+        y0 = round((mapper.origin[1] - serial.mapper.origin[1]) / 0.1)
+        total[y0 : y0 + mapper.shape[0], x0 : x0 + mapper.shape[1]] += mapper.raw
+    np.testing.assert_allclose(serial.mapper.raw, total, atol=1e-5)
+    filtered = filter_map(serial.mapper.raw, serial.mapper.kernel)  # F == v_n (*) L
+    np.testing.assert_allclose(serial.mapper.filtered, filtered, atol=1e-4)
+    assert len(serial.views) == 2 * 96
+
+
+def test_with_clamping_bags_map_in_order_and_jobs_says_so(tmp_path):
+    plans, values = sum_and_parallel(tmp_path, clamp=True)
+    result = map_bags(plans, values, jobs=2)
+    assert "in order" in result.combine and "clamping" in result.notes[0]
+    assert result.mapper.raw.max() <= values["clamp_max"] + 1e-6
+    assert result.mapper.raw.min() >= values["clamp_min"] - 1e-6
+
+
+def test_single_storage_files_map_like_the_directory(tmp_path):
+    simulate("corridor", tmp_path / "s", storage="sqlite3")
+    values = load_params_file(CORRIDOR_PARAMS)
+    maps = []
+    for path in (CORRIDOR, CORRIDOR / "corridor.mcap", tmp_path / "s" / "s.db3"):
+        maps.append(map_bags([plan_bag(path, "/scan", None, "/ground_truth")], values).mapper.raw_values)
+    np.testing.assert_array_equal(maps[0], maps[1])
+    np.testing.assert_array_equal(maps[0], maps[2])
+
+
+def test_a_resolution_other_than_the_truths_skips_metrics_with_a_note(tmp_path, capsys):
+    assert main([str(CORRIDOR), "--out", str(tmp_path), "--no-progress"]) == 0  # default 0.05 m
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["metrics"] is None and "resolution" in summary["metrics_skipped"]
+    assert "no metrics" in capsys.readouterr().err
+
+
+def one_line_error(args, capsys) -> str:
+    assert main([*args, "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mrf_replay: ") and "Traceback" not in captured.err
+    return lines[0]
+
+
+def test_errors_are_one_line_and_exit_code_2(tmp_path, capsys):
+    out = ["--out", str(tmp_path / "out")]
+    assert "no such bag" in one_line_error([str(tmp_path / "missing"), *out], capsys)
+    (tmp_path / "junk.mcap").write_bytes(b"not a bag at all")
+    assert "cannot open bag" in one_line_error([str(tmp_path / "junk.mcap"), *out], capsys)
+    assert "no topic /laser" in one_line_error([str(CORRIDOR), "--scan-topic", "/laser", *out], capsys)
+    assert "not sensor_msgs/msg/LaserScan" in one_line_error(
+        [str(CORRIDOR), "--scan-topic", "/pose", *out], capsys
+    )
+    assert "not one of" in one_line_error([str(CORRIDOR), "--pose-topic", "/ground_truth", *out], capsys)
+    (tmp_path / "bad.yaml").write_text("mrf_mapper: {ros__parameters: {resolution: -1.0}}")
+    assert "resolution" in one_line_error(
+        [str(CORRIDOR), "--params", str(tmp_path / "bad.yaml"), *out], capsys
+    )
+    data = (CORRIDOR / "corridor.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 3])
+    assert "cut.mcap" in one_line_error([str(tmp_path / "cut.mcap"), *out], capsys)
+
+
+def test_the_installed_executable_fails_without_a_traceback(tmp_path):
+    run = subprocess.run(
+        [str(REPLAY), str(tmp_path / "missing"), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 2
+    assert run.stderr == f"mrf_replay: no such bag: {tmp_path / 'missing'}\n"
+
+
+def test_the_bundled_bag_is_found_in_an_install_prefix(tmp_path, monkeypatch):
+    prefix = tmp_path / "install"
+    (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (prefix / "share" / "ament_index" / "resource_index" / "packages" / "mrf_occupancy_ros").touch()
+    bags = prefix / "share" / "mrf_occupancy_ros" / "bags"
+    (bags / "corridor").mkdir(parents=True)
+    (bags / "corridor_params.yaml").touch()
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'other'}:{prefix}")
+    assert bundled_bag(source_root=tmp_path / "not_a_checkout") == (
+        bags / "corridor",
+        bags / "corridor_params.yaml",
+    )
+    assert bundled_bag() == (CORRIDOR, CORRIDOR_PARAMS)  # a source checkout comes first
+    assert package_share("bags", "nothing", source_root=tmp_path) is None
+
+
+def test_progress_bar_shows_scans_per_second():
+    stream = io.StringIO()
+    progress = Progress(10, stream, enabled=True)
+    progress(10)
+    progress.close()
+    assert "[##############################] 10/10 scans" in stream.getvalue()
+    assert "scans/s" in stream.getvalue() and stream.getvalue().endswith("\n")
+    silent = io.StringIO()
+    Progress(10, silent, enabled=False)(5)
+    assert silent.getvalue() == ""

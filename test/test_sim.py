@@ -1,0 +1,168 @@
+"""The simulator: worlds, the lidar model, the bags mrf_sim writes, and the bundled bags."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mrf_occupancy_ros.bag_io import BagReader, grid_values
+from mrf_occupancy_ros.lidar_sim import CORRIDOR_LIDAR, OFFICE_LIDAR, cast_rays, measure, true_ranges
+from mrf_occupancy_ros.messages import header_stamp
+from mrf_occupancy_ros.sim_cli import SCENARIOS, main, simulate
+from mrf_occupancy_ros.worlds import corridor, minimum_clearance, office
+
+BAGS = Path(__file__).resolve().parent.parent / "bags"
+MAX_BUNDLED_BYTES = 2 * 1024 * 1024
+
+
+def test_corridor_is_the_papers_fig_4_at_cell_scale():
+    world, trajectory = corridor()
+    assert world.resolution == 0.1 and world.origin == (0.0, 0.0)
+    column = world.occupied[:, 20]  # away from the room: wall, 7 free cells, wall
+    assert column[2] and column[10] and not column[3:10].any()
+    door = world.occupied[10, 40:58]  # the top wall under the room has an opening of 6 cells
+    assert np.count_nonzero(~door) == 6
+    assert world.occupied[15, 40:58].all() and not world.occupied[11:15, 40:58].any()  # the room
+    assert trajectory.x[0] < trajectory.x[-1]  # left to right
+    np.testing.assert_allclose(trajectory.y, 0.65)
+    np.testing.assert_allclose(trajectory.yaw, 0.0, atol=1e-12)
+
+
+def test_corridor_lidar_sees_the_walls_at_the_papers_distances():
+    world, _ = corridor()
+    ranges = true_ranges(CORRIDOR_LIDAR, world, 2.05, 0.65, 0.0)
+    # -pi/2, -pi/4, 0 (unused), +pi/4, +pi/2: walls 3.5 cells away, diagonals 3.5 * sqrt(2)
+    diagonal = 0.35 * math.sqrt(2)
+    np.testing.assert_allclose(ranges[[0, 1, 3, 4]], [0.35, diagonal, diagonal, 0.35])
+    door = true_ranges(CORRIDOR_LIDAR, world, 4.85, 0.65, 0.0)
+    assert door[4] == pytest.approx(0.85)  # through the door to the room's far wall
+    measured = measure(CORRIDOR_LIDAR, world, 2.05, 0.65, 0.0, np.random.default_rng(3))
+    assert math.isnan(measured[2]) and measured.dtype == np.float32
+    assert CORRIDOR_LIDAR.range_max == pytest.approx(9 * world.resolution)
+
+
+def test_office_has_thick_and_thin_walls_furniture_and_a_safe_tour():
+    world, trajectory = office()
+    assert world.resolution == 0.05 and world.shape == (200, 320)
+    assert world.occupied[0:2, 100].all() and not world.occupied[2, 100]  # outer wall: 2 cells
+    assert world.occupied[150, 80] and not world.occupied[150, [79, 81]].any()  # partition: 1 cell
+    assert world.occupied[140:160, 100:140].mean() > 0.5  # the meeting table
+    assert minimum_clearance(world, trajectory) >= 0.3
+    assert 40.0 < trajectory.duration < 60.0
+
+
+def test_ray_casting_is_exact_on_a_tiny_world():
+    world, _ = corridor()
+    hits = cast_rays(world, 2.05, 0.65, np.array([math.pi / 2, -math.pi / 2]), 5.0)
+    up = hits.first_hit[0] - hits.cells.offsets[0]
+    assert up == 4  # cells 6.5 -> 7, 8, 9 free, 10 the wall
+    assert hits.cells.y[hits.first_hit[0]] == 10 and hits.cells.y[hits.first_hit[1]] == 2
+    np.testing.assert_allclose(hits.distance, [0.35, 0.35])
+
+
+def test_office_lidar_noise_spurious_returns_and_dropouts_have_their_rates():
+    world, trajectory = office()
+    rng = np.random.default_rng(0)
+    t = np.linspace(2.0, 40.0, 60)
+    x, y, yaw = trajectory.pose_at(t)
+    truth = np.concatenate([true_ranges(OFFICE_LIDAR, world, *p) for p in zip(x, y, yaw, strict=True)])
+    measured = np.concatenate([measure(OFFICE_LIDAR, world, *p, rng) for p in zip(x, y, yaw, strict=True)])
+    finite = np.isfinite(truth)
+    dropout = np.isinf(measured) & finite
+    kept = finite & ~dropout
+    error = measured[kept] - truth[kept]
+    spurious = error < -0.1
+    assert dropout.mean() == pytest.approx(OFFICE_LIDAR.dropout_rate, abs=0.005)
+    assert spurious.mean() == pytest.approx(OFFICE_LIDAR.spurious_rate, abs=0.004)
+    assert np.std(error[~spurious]) == pytest.approx(OFFICE_LIDAR.noise_std, rel=0.05)
+    assert (measured[np.isfinite(measured)] <= OFFICE_LIDAR.range_max).all()
+
+
+def bag_contents(path: Path) -> list[tuple[str, int, bytes]]:
+    with BagReader(path) as reader:
+        return list(reader.raw_messages())
+
+
+def test_sim_bag_topics_rates_stamps_and_qos(tmp_path):
+    result = simulate("corridor", tmp_path / "c")
+    with BagReader(tmp_path / "c") as reader:
+        assert reader.topics == {
+            "/ground_truth": "nav_msgs/msg/OccupancyGrid",
+            "/pose": "geometry_msgs/msg/PoseStamped",
+            "/scan": "sensor_msgs/msg/LaserScan",
+        }
+        messages = list(reader.messages())
+    by_topic = {t: [m for m in messages if m.topic == t] for t in ("/ground_truth", "/pose", "/scan")}
+    assert len(by_topic["/ground_truth"]) == 1 and messages[0].topic == "/ground_truth"
+    scans, poses = by_topic["/scan"], by_topic["/pose"]
+    assert len(scans) == result.scans == 96 and len(poses) == result.poses
+    stamps = {t: [header_stamp(m.message) for m in ms] for t, ms in by_topic.items()}
+    for topic_messages in by_topic.values():
+        for m in topic_messages:  # log time = header stamp, nonzero
+            s = m.message.header.stamp
+            assert m.log_time_ns == s.sec * 10**9 + s.nanosec > 0
+    scan_rate = (len(scans) - 1) / (stamps["/scan"][-1] - stamps["/scan"][0])
+    pose_rate = (len(poses) - 1) / (stamps["/pose"][-1] - stamps["/pose"][0])
+    assert scan_rate == pytest.approx(5.0, rel=0.01) and pose_rate == pytest.approx(20.0, rel=0.01)
+    assert not set(stamps["/scan"]) & set(stamps["/pose"])  # not aligned
+    assert stamps["/pose"][0] < stamps["/scan"][0] and stamps["/pose"][-1] > stamps["/scan"][-1]
+    truth = by_topic["/ground_truth"][0].message
+    world, _ = corridor()
+    np.testing.assert_array_equal(grid_values(truth) == 100, world.occupied)
+    metadata = yaml.safe_load((tmp_path / "c" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = [entry["topic_metadata"] for entry in metadata["topics_with_message_count"]]
+    offered = {topic["name"]: topic["offered_qos_profiles"][0] for topic in topics}
+    assert offered["/ground_truth"]["durability"] == "transient_local"
+    assert metadata["custom_data"]["mrf_sim"] == "world=corridor seed=1 pose_type=pose"
+
+
+def test_odom_pose_type_and_sqlite3_storage(tmp_path):
+    simulate("corridor", tmp_path / "o", storage="sqlite3", pose_type="odom")
+    assert (tmp_path / "o" / "o.db3").is_file()
+    with BagReader(tmp_path / "o") as reader:
+        assert reader.topics["/odom"] == "nav_msgs/msg/Odometry" and "/pose" not in reader.topics
+        odom = next(reader.messages(["/odom"])).message
+    assert odom.header.frame_id == "map" and odom.child_frame_id == "base_link"
+    assert odom.twist.twist.linear.x == pytest.approx(0.5, abs=0.01)  # the corridor drive's speed
+
+
+def test_same_seed_same_bag_other_seed_other_bag(tmp_path):
+    simulate("corridor", tmp_path / "a", seed=7)
+    simulate("corridor", tmp_path / "b", seed=7)
+    simulate("corridor", tmp_path / "c", seed=8)
+    assert bag_contents(tmp_path / "a") == bag_contents(tmp_path / "b")
+    assert bag_contents(tmp_path / "a") != bag_contents(tmp_path / "c")
+
+
+@pytest.mark.parametrize("world", sorted(SCENARIOS))
+def test_bundled_bags_are_what_mrf_sim_makes(tmp_path, world):
+    bundled = BAGS / world
+    size = sum(f.stat().st_size for f in bundled.iterdir())
+    assert size < MAX_BUNDLED_BYTES
+    metadata = yaml.safe_load((bundled / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["custom_data"]["mrf_sim"] == f"world={world} seed=1 pose_type=pose"
+    simulate(world, tmp_path / world)
+    regenerated, stored = bag_contents(tmp_path / world), bag_contents(bundled)
+    assert len(regenerated) == len(stored)
+    for mine, theirs in zip(regenerated, stored, strict=True):
+        assert mine == theirs
+
+
+def test_cli_writes_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
+    assert main(["corridor", str(tmp_path / "bag"), "--seed", "2"]) == 0
+    assert "96 scans" in capsys.readouterr().out
+    assert main(["corridor", str(tmp_path / "bag")]) == 2
+    assert capsys.readouterr().err.strip() == f"mrf_sim: {tmp_path / 'bag'} exists already; not overwriting"
+    run = subprocess.run(
+        [sys.executable, "-m", "mrf_occupancy_ros.sim_cli", "nowhere", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 2 and "invalid choice" in run.stderr
