@@ -12,7 +12,7 @@ TOOLS := pytest hypothesis ruff colcon-core colcon-ros colcon-python-setup-py
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean
+.PHONY: run test lint setup clean figures real-data
 
 setup: $(STAMP)
 
@@ -27,9 +27,16 @@ run: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest
+
+figures: $(STAMP)
+	$(BIN)/python -m mrf_occupancy_ros.report docs
+
+real-data: $(STAMP)
+	$(BIN)/python -m mrf_occupancy_ros.real_data
 
 clean:
 	rm -rf $(VENV) build install log mrf_output .pytest_cache
