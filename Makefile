@@ -7,12 +7,12 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-RUNTIME := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces numpy scipy pyyaml rosbags mcap setuptools wheel
+RUNTIME := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces numpy scipy numba pyyaml rosbags mcap setuptools wheel
 TOOLS := pytest hypothesis ruff colcon-core colcon-ros colcon-python-setup-py
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean figures real-data
+.PHONY: run test lint setup clean figures real-data bench
 
 setup: $(STAMP)
 
@@ -37,6 +37,9 @@ figures: $(STAMP)
 
 real-data: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.real_data
+
+bench: $(STAMP)
+	$(BIN)/mrf_bench --out docs/performance
 
 clean:
 	rm -rf $(VENV) build install log mrf_output .pytest_cache

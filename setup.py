@@ -28,7 +28,7 @@ setup(
         *share_tree("launch"),
         *share_tree("bags"),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "rosbags", "mcap"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap"],
     zip_safe=True,
     maintainer="mrf_occupancy_ros maintainers",
     maintainer_email="maintainers@mrf-occupancy-ros.invalid",
@@ -41,6 +41,7 @@ setup(
             "mrf_replay = mrf_occupancy_ros.replay:main",
             "mrf_sim = mrf_occupancy_ros.sim_cli:main",
             "mrf_import_carmen = mrf_occupancy_ros.carmen_import:main",
+            "mrf_bench = mrf_occupancy_ros.bench:main",
         ],
     },
 )

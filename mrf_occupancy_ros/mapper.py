@@ -1,8 +1,10 @@
 """The online MRF occupancy mapper: raw log-odds L (eq. 5) and filtered F (eq. 19).
 
-Per scan with update D (sensor_model): L += D and F += v_n (*) D, both only over the
-scan's bounding box (dilated by the kernel radius for F). With clamping, the change
-actually applied to L is what is filtered, so F == v_n (*) L holds at all times.
+Per scan with update D (sensor_model): L += D and F += v_n (*) D, touching only the cells
+the scan observed (and their kernel neighbourhood for F), never the rest of its bounding
+box or of the map (cell_update). With clamping, the change actually applied to L is what
+is filtered, so F == v_n (*) L holds at all times. Kernels larger than 7 x 7 (the exact
+kernel) are applied to the scan's box by FFT instead.
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
@@ -15,12 +17,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import compiled
+from .cell_update import UpdateRule, apply_cells
 from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
-from .filtering import dilate_known, filter_map, filter_update
+from .filtering import DIRECT_MAX_TAPS, dilate_known, filter_map, filter_update
 from .grid import CellBox, GrowingGrid, Layer, MapCapacityError
 from .kernel import make_kernel
 from .scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected, validate_pose, validate_scan
-from .sensor_model import ScanUpdate, SensorModel, beam_ends, rasterize
+from .sensor_model import ScanCells, ScanUpdate, SensorModel, beam_ends, scan_cells
 
 LAYERS = {
     "raw": Layer(np.float32, 0.0),  # L, log-odds
@@ -61,7 +65,11 @@ class OutputConfig:
 
 @dataclass(frozen=True)
 class MapperConfig:
-    """Everything that shapes the maps. Resolution in metres per cell."""
+    """Everything that shapes the maps. Resolution in metres per cell.
+
+    ``filter_enabled`` False keeps only the raw map: F, filtered known and the filtered
+    values stay empty (used to measure what the filter costs).
+    """
 
     resolution: float = 0.05
     sensor: SensorModel = field(default_factory=SensorModel)
@@ -72,6 +80,7 @@ class MapperConfig:
     clamp_max: float = 3.5
     max_cells: int = 100_000_000
     grow_chunk: int = 64
+    filter_enabled: bool = True
 
     def __post_init__(self) -> None:
         if self.clamp and not self.clamp_min < 0.0 < self.clamp_max:
@@ -94,6 +103,9 @@ class OnlineMapper:
         self.grid = GrowingGrid(self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk)
         self.kernel = self.config.filter.kernel()
         self.revision = 0  # incremented whenever any cell value may have changed
+        # The numba kernels (bit-identical to the numpy reference path) when numba is there.
+        self.use_compiled = compiled.AVAILABLE
+        compiled.warm_up()  # loads (or compiles once) the kernels now, not on the first scan
 
     # -- geometry -------------------------------------------------------------------
     @property
@@ -157,10 +169,34 @@ class OnlineMapper:
             self.grid.ensure(beams.box.dilated(self.radius))
         except MapCapacityError as error:
             raise ScanRejected(MAP_TOO_LARGE, str(error)) from None
-        return self.apply_update(rasterize(beams, self.config.sensor))
+        cells = scan_cells(beams, self.config.sensor, self.use_compiled)
+        return self._apply_cells(cells) if self._sparse else self._apply_dense(cells.dense())
 
     def apply_update(self, update: ScanUpdate) -> InsertResult:
-        """Add one update D to L and v_n (*) D to F (the grid must already hold it)."""
+        """Add one update D to L and v_n (*) D to F (the grid must already hold the update's
+        box dilated by the kernel radius; D is 0 where ``update.observed`` is False)."""
+        return self._apply_cells(ScanCells.of_update(update)) if self._sparse else self._apply_dense(update)
+
+    @property
+    def _sparse(self) -> bool:
+        """Updates touch only the scan's cells (else: its whole box, by FFT)."""
+        return self.kernel.size <= DIRECT_MAX_TAPS or not self.config.filter_enabled
+
+    def _apply_cells(self, cells: ScanCells) -> InsertResult:
+        config, output = self.config, self.config.output
+        rule = UpdateRule(
+            self.kernel,
+            config.filter_enabled,
+            (config.clamp_min, config.clamp_max) if config.clamp else None,
+            output.mode,
+            output.occupied_thresh,
+            output.free_thresh,
+        )
+        apply_cells(self.grid.layers, self.grid.box, cells, rule, self.use_compiled)
+        self.revision += 1
+        return InsertResult(int(cells.index.size), cells.box.dilated(self.radius))
+
+    def _apply_dense(self, update: ScanUpdate) -> InsertResult:
         rows, cols = self.grid.slices(update.box)
         raw = self.raw[rows, cols]
         if self.config.clamp:
@@ -190,6 +226,8 @@ class OnlineMapper:
             self.grid.ensure(observed_box.dilated(kernel.shape[0] // 2))
         self.kernel = kernel
         self.config = replace(self.config, filter=filter_config)
+        if not self.config.filter_enabled:
+            return
         self.grid["filtered"][...] = filter_map(self.raw, kernel)
         self.grid["filtered_known"][...] = dilate_known(self.observed, self.radius, pad=False)
         self._refresh_values(self.grid.box)
@@ -204,6 +242,33 @@ class OnlineMapper:
     def reset(self) -> None:
         """Forget every observation (the map keeps its extent)."""
         self.grid.clear()
+        self.revision += 1
+
+    def restore(self, box: CellBox, layers: dict[str, np.ndarray]) -> None:
+        """Replace the map by saved layers (state.py): ``raw``, ``filtered``, ``observed``
+        and ``filtered_known`` over ``box`` (global cell indices), each shaped (rows, cols)
+        of the box; the OccupancyGrid values are recomputed from them. The mapper takes the
+        arrays over (copied only if of another dtype or not C-contiguous).
+
+        Raises ValueError (a layer missing or of another shape) or MapCapacityError,
+        changing nothing.
+        """
+        shape = (box.y1 - box.y0, box.x1 - box.x0)
+        if box.cells > self.config.max_cells:
+            raise MapCapacityError(
+                f"the saved map has {box.cells} cells (max_cells is {self.config.max_cells})"
+            )
+        names = ("raw", "filtered", "observed", "filtered_known")
+        if any(name not in layers or np.shape(layers[name]) != shape for name in names):
+            raise ValueError(f"need the layers {', '.join(names)}, each shaped {shape}")
+        self.grid.box = box
+        self.grid.layers = {
+            name: np.ascontiguousarray(layers[name], dtype=spec.dtype)
+            if name in names
+            else np.full(shape, spec.fill, dtype=spec.dtype)
+            for name, spec in LAYERS.items()
+        }
+        self._refresh_values(box)
         self.revision += 1
 
     # -- internals ------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The inverse sensor model of a laser scan: which cells one scan sees free or occupied.
 
 For each beam, cells from the laser's cell to the endpoint cell are traversed exactly
-(raycast.traverse); cells before the endpoint are free (log-odds l_free = logit(p_miss)),
+(raycast.traverse, or its compiled twin in compiled.scan_cells: the same cells, bit for
+bit); cells before the endpoint are free (log-odds l_free = logit(p_miss)),
 the endpoint cell is occupied (l_occ = logit(p_hit)). Within one scan a cell is updated at
 most once and occupied wins (OctoMap's rule). Readings follow REP 117:
 
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .conversions import log_odds
 from .grid import CellBox
 from .raycast import ray_lengths, traverse
@@ -81,6 +83,31 @@ class ScanUpdate:
     observed: np.ndarray  # bool: the scan says something about the cell
 
 
+@dataclass(frozen=True)
+class ScanCells:
+    """One scan's update D as a cell list: every cell it observed, once, ascending in the
+    row-major order of ``box`` (index = row * width + col; rows = y, cols = x)."""
+
+    box: CellBox
+    index: np.ndarray  # int64 flat indices into the box
+    delta: np.ndarray  # float32 D of each cell: l_occ or l_free
+
+    @classmethod
+    def of_update(cls, update: ScanUpdate) -> ScanCells:
+        """The observed cells of a dense update (D must be 0 on the others)."""
+        index = np.flatnonzero(update.observed)
+        return cls(update.box, index, update.delta.reshape(-1)[index])
+
+    def dense(self) -> ScanUpdate:
+        """The same update as arrays over the box."""
+        shape = (self.box.y1 - self.box.y0, self.box.x1 - self.box.x0)
+        delta = np.zeros(shape, dtype=np.float32)
+        observed = np.zeros(shape, dtype=bool)
+        delta.reshape(-1)[self.index] = self.delta
+        observed.reshape(-1)[self.index] = True
+        return ScanUpdate(self.box, delta, observed)
+
+
 def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: float) -> BeamEnds:
     """End points of the beams that update the map, for a validated scan and pose."""
     ranges = np.asarray(scan.ranges, dtype=np.float64)
@@ -119,6 +146,18 @@ def rasterize(beams: BeamEnds, model: SensorModel) -> ScanUpdate:
     delta[free] = model.l_free
     delta[occupied] = model.l_occ  # occupied wins
     return ScanUpdate(box, delta.reshape(rows, cols), free.reshape(rows, cols))
+
+
+def scan_cells(beams: BeamEnds, model: SensorModel, use_compiled: bool = compiled.AVAILABLE) -> ScanCells:
+    """The update D of a scan as a cell list: what rasterize gives, cell for cell and bit for
+    bit, by the compiled kernel (``use_compiled``, needs numba) or by rasterize itself."""
+    if not use_compiled:
+        return ScanCells.of_update(rasterize(beams, model))
+    box = beams.box
+    index, occupied = compiled.scan_cells(
+        beams.origin, beams.ends, beams.hit, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0
+    )
+    return ScanCells(box, index, np.where(occupied, np.float32(model.l_occ), np.float32(model.l_free)))
 
 
 def _batches(lengths: np.ndarray) -> list[slice]:

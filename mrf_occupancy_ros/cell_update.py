@@ -1,0 +1,139 @@
+"""Applying one scan's cells to the mapper's layers: the per-scan hot path of eq. 19.
+
+For the cells c of a ScanCells with update D (grid layers as in mapper.LAYERS):
+
+1. L[c] += D[c] (with clamping, L[c] = clip(L[c] + D[c]) and the change actually made is
+   what is filtered), observed[c] = True, raw_values[c] refreshed;
+2. every cell t within the kernel radius of a scan cell gets F[t] += float32(S[t]) with
+   S[t] = sum over taps (a, b) in C order of v_n[a, b] * D_applied[t + (a - r, b - r)]
+   in float64 (a correlation, like filtering.filter_update), filtered_known[t] = True and
+   filtered_values[t] refreshed. So F += v_n (*) D touches only the scan's cells and their
+   kernel neighbourhood, never the rest of the scan's bounding box.
+
+Two engines do exactly the same float operations in the same order per cell, so their
+maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells.
+The grid must already hold the scan's box dilated by the kernel radius.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import compiled
+from .conversions import log_odds, occupancy_values
+from .grid import CellBox
+from .sensor_model import ScanCells
+
+FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
+"""The layers compiled.apply_cells updates, in its argument order."""
+
+
+@dataclass(frozen=True)
+class UpdateRule:
+    """What a scan does to the layers: the kernel, whether F is kept, clamping and values."""
+
+    kernel: np.ndarray  # float64 v_n, odd square
+    filter_enabled: bool = True
+    clamp: tuple[float, float] | None = None  # (clamp_min, clamp_max) of L, log-odds
+    output_mode: str = "trinary"
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.25
+
+    def values(self, log_odds_values: np.ndarray) -> np.ndarray:
+        """OccupancyGrid values of known cells (conversions.occupancy_values)."""
+        known = np.ones(log_odds_values.shape, dtype=bool)
+        return occupancy_values(
+            log_odds_values, known, self.output_mode, self.occupied_thresh, self.free_thresh
+        )
+
+
+def _flat(layer: np.ndarray) -> np.ndarray:
+    """A row-major 1-D view of a grid layer (never a copy: updates must reach the layer)."""
+    if not layer.flags.c_contiguous:
+        raise ValueError("grid layers must be C-contiguous")
+    return layer.reshape(-1)
+
+
+def grid_index(cells: ScanCells, grid_box: CellBox) -> np.ndarray:
+    """Flat indices into the grid's layers (row-major) of the cells of ``cells``."""
+    rows, cols = np.divmod(cells.index, cells.box.x1 - cells.box.x0)
+    width = grid_box.x1 - grid_box.x0
+    return (rows + (cells.box.y0 - grid_box.y0)) * width + cols + (cells.box.x0 - grid_box.x0)
+
+
+def apply_cells(
+    layers: Mapping[str, np.ndarray],
+    grid_box: CellBox,
+    cells: ScanCells,
+    rule: UpdateRule,
+    use_compiled: bool = compiled.AVAILABLE,
+) -> None:
+    """Apply one scan's cells to the layers (see the module docstring)."""
+    if not use_compiled:
+        apply_cells_numpy(layers, grid_box, cells, rule)
+        return
+    box, kernel = cells.box, rule.kernel
+    trinary = rule.output_mode == "trinary"
+    clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
+    compiled.apply_cells(
+        cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
+        grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
+        *(_flat(layers[name]) for name in FLAT_LAYERS),
+        kernel, rule.filter_enabled, rule.clamp is not None, np.float32(clamp_min), np.float32(clamp_max),
+        trinary, np.float32(log_odds(rule.occupied_thresh)), np.float32(log_odds(rule.free_thresh)),
+    )  # fmt: skip
+    if trinary:
+        return
+    flat = grid_index(cells, grid_box)
+    raw = _flat(layers["raw"])
+    _flat(layers["raw_values"])[flat] = rule.values(raw[flat])
+    if rule.filter_enabled:
+        radius = kernel.shape[0] // 2
+        wide = box.dilated(radius)
+        dilated = compiled.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
+        flat = grid_index(ScanCells(wide, dilated, np.empty(0, np.float32)), grid_box)
+        _flat(layers["filtered_values"])[flat] = rule.values(_flat(layers["filtered"])[flat])
+
+
+def apply_cells_numpy(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, cells: ScanCells, rule: UpdateRule
+) -> None:
+    """The numpy reference of apply_cells: one vectorised pass per kernel tap, summed over
+    the scan's box grown by the kernel radius."""
+    flat = grid_index(cells, grid_box)
+    raw = _flat(layers["raw"])
+    old = raw[flat]
+    if rule.clamp is None:
+        new = old + cells.delta
+        applied = cells.delta
+    else:
+        new = np.clip(old + cells.delta, np.float32(rule.clamp[0]), np.float32(rule.clamp[1]))
+        applied = new - old
+    raw[flat] = new
+    _flat(layers["observed"])[flat] = True
+    _flat(layers["raw_values"])[flat] = rule.values(new)
+    if not rule.filter_enabled:
+        return
+    size = rule.kernel.shape[0]
+    radius = size // 2
+    box = cells.box
+    wide = box.dilated(radius)
+    wide_width = wide.x1 - wide.x0
+    rows, cols = np.divmod(cells.index, box.x1 - box.x0)
+    source = (rows + radius) * wide_width + cols + radius  # flat in the wide box
+    sums = np.zeros(wide.cells, dtype=np.float64)
+    reached = np.zeros(wide.cells, dtype=bool)
+    for a in range(size):
+        for b in range(size):
+            target = source - (a - radius) * wide_width - (b - radius)
+            sums[target] += rule.kernel[a, b] * applied
+            reached[target] = True
+    local = np.flatnonzero(reached)
+    flat = grid_index(ScanCells(wide, local, np.empty(0, np.float32)), grid_box)
+    filtered = _flat(layers["filtered"])
+    filtered[flat] += sums[local].astype(np.float32)
+    _flat(layers["filtered_known"])[flat] = True
+    _flat(layers["filtered_values"])[flat] = rule.values(filtered[flat])

@@ -1,0 +1,124 @@
+"""mrf_bench at tiny sizes: the structure of its results and the numbers that are not times
+(speed is measured by the benchmark, never asserted here). The live item needs DDS and is
+left to the benchmark itself (--live-seconds 0)."""
+
+import gzip
+import json
+import xml.etree.ElementTree as ElementTree
+
+import numpy as np
+import pytest
+
+from mrf_occupancy_ros import bench, bench_core
+from mrf_occupancy_ros.bench_live import cpu_seconds
+from mrf_occupancy_ros.bench_scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
+
+
+@pytest.fixture(scope="module")
+def workload():
+    return hokuyo_scans(4)
+
+
+def test_the_building_and_its_scans_are_what_the_issue_asks_for(workload):
+    world = building()
+    assert world.shape == (800, 800) and world.resolution == 0.05  # 40 m x 40 m
+    assert 0.02 < world.occupied.mean() < 0.1
+    assert HOKUYO.count == 1081 and HOKUYO.range_max == 30.0
+    assert HOKUYO.angle_increment * (HOKUYO.count - 1) == pytest.approx(np.radians(270.0))
+    summary = workload.as_dict()
+    assert summary["scans"] == 4 and summary["beams_per_scan"] == 1081
+    assert 2.0 < summary["median_return_m"] < 10.0
+    assert summary["share_returns_2_to_10_m"] > 0.6
+    assert 0.01 < summary["share_no_return"] < 0.06
+    for scan, pose in workload.scans:
+        assert scan.ranges.size == 1081 and 0.0 < pose.x < BUILDING_SIZE and 0.0 < pose.y < BUILDING_SIZE
+
+
+def test_map_size_and_memory(workload):
+    result = bench_core.map_size(workload, repeats=1, use_compiled=True)
+    assert result["large_map_cells"] == [8000, 8000]  # 400 m at 0.05 m
+    assert result["small_map_cells"] == [832, 832]  # 40 m plus the kernel radius, in 16-cell chunks
+    assert result["bytes_per_cell"] == pytest.approx(12.0, abs=0.01)
+    assert sum(result["layer_bytes_per_cell"].values()) == 12
+
+
+def test_publishing_builds_4000_by_4000_maps(workload):
+    result = bench_core.publishing(workload, repeats=1, use_compiled=True)
+    assert result["map_cells"] == [4000, 4000]
+    assert 0 < result["changed_cells_per_scan"] < 4000 * 4000 / 10
+    assert result["build_both_ms"] > 0.0 and result["serialize_both_ms"] > 0.0
+
+
+def test_real_logs_are_replayed(tmp_path):
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    beams = " ".join(["2.0"] * 181)
+    lines = [f"FLASER 181 {beams} {0.1 * k} 0.0 0.0 {0.1 * k} 0.0 0.0 {k}.0 host {k}.0" for k in range(5)]
+    (folder / "tiny.log.gz").write_bytes(gzip.compress("\n".join(lines).encode()))
+    result = bench_core.real_logs(tmp_path, use_compiled=True, log=print)
+    assert set(result) == {"tiny"}
+    assert result["tiny"]["scans"] == 5 and result["tiny"]["beams"] == 181 and result["tiny"]["rejected"] == 0
+    assert bench_core.real_logs(tmp_path / "absent", use_compiled=True, log=print) == {}
+
+
+def test_cpu_seconds_of_this_process_grow():
+    import os
+
+    before = cpu_seconds(os.getpid())
+    sum(k * k for k in range(300_000))
+    assert cpu_seconds(os.getpid()) > before >= 0.0
+
+
+def test_the_command_writes_json_markdown_and_svg(tmp_path, capsys):
+    out = tmp_path / "bench"
+    bench.main(
+        [
+            "--out",
+            str(out),
+            "--scans",
+            "3",
+            "--repeats",
+            "1",
+            "--live-seconds",
+            "0",
+            "--datasets",
+            str(tmp_path),
+        ]
+    )
+    results = json.loads((out / "bench.json").read_text())
+    assert set(results) >= {
+        "machine",
+        "engine",
+        "workload",
+        "targets",
+        "throughput",
+        "map_size",
+        "publishing",
+    }
+    assert results["machine"]["cores"] >= 1 and results["engine"] in ("numba", "numpy")
+    for name in ("no_clearing", "clear_on_no_return"):
+        item = results["throughput"][name]
+        assert item["filtered_scans_per_s"] > 0 and item["raw_scans_per_s"] > 0
+        assert item["filter_cost_ratio"] == pytest.approx(
+            item["raw_scans_per_s"] / item["filtered_scans_per_s"], rel=0.01
+        )
+    # No-return beams clear 30 m: the scans observe many more cells with clearing on.
+    assert (
+        results["throughput"]["clear_on_no_return"]["cells_per_scan"]
+        > results["throughput"]["no_clearing"]["cells_per_scan"]
+    )
+    table = (out / "bench.md").read_text()
+    assert (
+        table.startswith("| item | measured | target |") and "5. bytes per map cell | 12.00 | <= 12" in table
+    )
+    svg = ElementTree.parse(out / "bench.svg").getroot()
+    assert svg.tag.endswith("svg") and len(svg.findall("{http://www.w3.org/2000/svg}rect")) > 8
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["--scans", "0"], ["--repeats", "0"], ["--live-seconds", "-1"]])
+def test_bad_arguments_exit_2_with_one_line(argv, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--out", str(tmp_path), *argv])
+    assert exit_info.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -1,0 +1,120 @@
+"""The compiled (numba) hot path does bit for bit what the numpy reference does: the same
+cells as raycast.traverse / rasterize, and the same maps from the same scans."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+from mrf_occupancy_ros import compiled
+from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.raycast import traverse
+from mrf_occupancy_ros.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
+
+pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba is not installed")
+
+# Multiples of 1/4 put rays exactly through lattice corners and along grid lines.
+dyadic = st.integers(-60, 60).map(lambda k: k / 4)
+real = st.floats(-15.0, 15.0, allow_nan=False, allow_infinity=False)
+coordinate = st.one_of(dyadic, real)
+point = st.tuples(coordinate, coordinate)
+
+
+def compiled_cells(start: np.ndarray, ends: np.ndarray, hit: np.ndarray) -> tuple[set, set]:
+    """(visited, hit end cells) of the compiled kernel, as sets of global (x, y)."""
+    cells = np.floor(np.vstack([ends, start[None, :]])).astype(np.int64)
+    x0, y0 = cells.min(axis=0)
+    width, height = cells.max(axis=0) - cells.min(axis=0) + 1
+    index, occupied = compiled.scan_cells(start, ends, hit, int(x0), int(y0), int(width), int(height))
+    assert np.all(np.diff(index) > 0), "ascending, each cell once"
+    xy = list(zip((index % width + x0).tolist(), (index // width + y0).tolist(), strict=True))
+    return set(xy), {c for c, o in zip(xy, occupied.tolist(), strict=True) if o}
+
+
+@settings(max_examples=400, deadline=None)
+@given(point, st.lists(point, min_size=1, max_size=30), st.integers(0, 2**30))
+@example((0.5, 0.5), [(3.5, 3.5), (-2.5, 1.5), (0.5, -3.5)], 1)  # through corners, along a line
+@example((0.0, 0.0), [(-1e-307, 50.0), (-5e-324, 1.0)], 3)  # nearly vertical from a boundary
+def test_scan_cells_visit_exactly_the_cells_traverse_visits(start, ends, seed):
+    start, ends = np.array(start), np.array(ends, dtype=np.float64)
+    hit = np.random.default_rng(seed).random(len(ends)) < 0.7
+    rays = traverse(start, ends)
+    visited, hits = compiled_cells(start, ends, hit)
+    assert visited == set(zip(rays.x.tolist(), rays.y.tolist(), strict=True))
+    assert hits == {(rays.x[last], rays.y[last]) for last in rays.last[hit].tolist()}
+
+
+def hokuyo_like(seed: int, count: int, clear: bool) -> list[tuple[LaserScan, Pose2D]]:
+    """Wide scans from a random walk with short and long returns, NaN and no-return readings."""
+    rng = np.random.default_rng(seed)
+    position, scans = np.zeros(2), []
+    increment = math.radians(270.0) / 540
+    for _ in range(count):
+        position += rng.normal(0.0, 0.6, 2)
+        ranges = rng.uniform(0.3, 9.0, 541)
+        ranges[rng.random(541) < 0.03] = np.inf
+        ranges[rng.random(541) < 0.02] = np.nan
+        ranges[rng.random(541) < 0.02] = 40.0  # beyond range_max
+        scan = LaserScan(ranges.astype(np.float32), -2.356, -2.356 + 540 * increment, increment, 0.1, 12.0)
+        scans.append((scan, Pose2D(*position.tolist(), float(rng.uniform(-math.pi, math.pi)))))
+    return scans
+
+
+@pytest.mark.parametrize("clear", [False, True])
+def test_scan_cells_equal_rasterize(clear):
+    model = SensorModel(clear_on_no_return=clear)
+    for scan, pose in hokuyo_like(5, 20, clear):
+        beams = beam_ends(scan, pose, model, 0.05)
+        fast = scan_cells(beams, model, use_compiled=True)
+        reference = rasterize(beams, model)
+        assert fast.box == reference.box
+        np.testing.assert_array_equal(fast.index, np.flatnonzero(reference.observed))
+        assert fast.delta.dtype == np.float32
+        assert fast.delta.tobytes() == reference.delta.reshape(-1)[fast.index].tobytes()
+
+
+CONFIGS = {
+    "paper3": MapperConfig(resolution=0.1),
+    "clear_clamp": MapperConfig(resolution=0.1, sensor=SensorModel(clear_on_no_return=True), clamp=True),
+    "paper5_scale": MapperConfig(
+        resolution=0.1, filter=FilterConfig(size=5), output=OutputConfig(mode="scale")
+    ),
+    "paper7": MapperConfig(resolution=0.1, filter=FilterConfig(size=7, sigma2=1.0)),
+    "raw_only": MapperConfig(resolution=0.1, filter_enabled=False),
+}
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_compiled_and_numpy_maps_are_bit_identical(name):
+    config = CONFIGS[name]
+    fast, reference = OnlineMapper(config), OnlineMapper(config)
+    assert fast.use_compiled
+    reference.use_compiled = False
+    for scan, pose in hokuyo_like(11, 60, config.sensor.clear_on_no_return):
+        assert fast.insert_scan(scan, pose) == reference.insert_scan(scan, pose)
+    assert fast.grid.box == reference.grid.box
+    for layer, array in fast.grid.layers.items():
+        assert array.tobytes() == reference.grid[layer].tobytes(), layer
+    assert fast.observed.sum() > 10_000 and np.abs(fast.raw).max() >= 3.5  # cells seen many times
+    assert (
+        fast.filtered_known.sum() > fast.observed.sum() if config.filter_enabled else not fast.filtered.any()
+    )
+
+
+def test_without_the_filter_only_the_raw_map_is_kept():
+    scans = hokuyo_like(2, 30, False)
+    with_filter = OnlineMapper(MapperConfig(resolution=0.1))
+    raw_only = OnlineMapper(MapperConfig(resolution=0.1, filter_enabled=False))
+    for scan, pose in scans:
+        with_filter.insert_scan(scan, pose)
+        raw_only.insert_scan(scan, pose)
+    assert raw_only.grid.box == with_filter.grid.box
+    for layer in ("raw", "observed", "raw_values"):
+        np.testing.assert_array_equal(raw_only.grid[layer], with_filter.grid[layer], err_msg=layer)
+    assert not raw_only.filtered.any() and not raw_only.filtered_known.any()
+    assert (raw_only.filtered_values == -1).all()
+    raw_only.set_filter(FilterConfig(size=5))  # the kernel is stored, F stays empty
+    assert raw_only.radius == 2 and not raw_only.filtered.any()
