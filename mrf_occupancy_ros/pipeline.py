@@ -26,6 +26,9 @@ TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
 PAUSED = "paused"
 """Reason code of scans dropped while the pipeline is paused."""
+FUTURE_POSE = "pose_from_the_future"
+"""Reason code of a pose stamped more than the pose buffer's span after ``now``: taking it
+would push every real pose out of the buffer and stop mapping until the clock caught up."""
 
 
 @dataclass
@@ -39,6 +42,8 @@ class PipelineStats:
     poses_rejected: Counter[str] = field(default_factory=Counter)
     newest_integrated_stamp_ns: int | None = None
     integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+    latency_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+    """Receipt of a scan message to the end of its integration (includes waiting for a pose)."""
 
     @property
     def newest_integrated_stamp(self) -> float | None:
@@ -50,6 +55,10 @@ class PipelineStats:
         """q-th percentile (0..100) of recent per-scan integration times, seconds."""
         return float(np.percentile(self.integration_seconds, q)) if self.integration_seconds else 0.0
 
+    def latency_percentile(self, q: float) -> float:
+        """q-th percentile (0..100) of recent receipt-to-integration latencies, seconds."""
+        return float(np.percentile(self.latency_seconds, q)) if self.latency_seconds else 0.0
+
 
 @dataclass(frozen=True)
 class StampedScan:
@@ -57,6 +66,7 @@ class StampedScan:
 
     scan: LaserScan
     stamp_ns: int
+    received: float  # time.perf_counter() when the message arrived, seconds
 
 
 class ScanPipeline:
@@ -87,6 +97,8 @@ class ScanPipeline:
             check_frame(msg, self.map_frame)
             stamp = header_stamp(msg)
             pose = pose_from_msg(msg)
+            if stamp > now + self.sync.poses.span:
+                raise ScanRejected(FUTURE_POSE, f"stamp {stamp:.3f} s is far after the clock's {now:.3f} s")
         except ScanRejected as rejected:
             self.stats.poses_rejected[rejected.reason] += 1
             return
@@ -94,6 +106,7 @@ class ScanPipeline:
 
     def add_scan_msg(self, msg: Any, now: float) -> None:
         """A sensor_msgs/LaserScan."""
+        received = time.perf_counter()
         self.stats.scans_received += 1
         try:
             stamp, stamp_ns = header_stamp(msg), header_stamp_ns(msg)
@@ -102,7 +115,7 @@ class ScanPipeline:
         except ScanRejected as rejected:
             self.stats.scans_rejected[rejected.reason] += 1
             return
-        self._integrate(self.sync.add_scan(stamp, StampedScan(scan, stamp_ns), now))
+        self._integrate(self.sync.add_scan(stamp, StampedScan(scan, stamp_ns, received), now))
 
     def poll(self, now: float) -> None:
         """Resolve scans whose wait for a pose has ended."""
@@ -130,7 +143,9 @@ class ScanPipeline:
             except ScanRejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
                 continue
-            self.stats.integration_seconds.append(time.perf_counter() - started)
+            finished = time.perf_counter()
+            self.stats.integration_seconds.append(finished - started)
+            self.stats.latency_seconds.append(finished - result.item.received)
             self.stats.scans_integrated += 1
             newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
             self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
