@@ -10,7 +10,9 @@ ends integrated or rejected with a reason code; a rejected one changes no cell.
 from __future__ import annotations
 
 import time
+import traceback
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +28,8 @@ TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
 PAUSED = "paused"
 """Reason code of scans dropped while the pipeline is paused."""
+INTERNAL_ERROR = "internal_error"
+"""Reason code of scans whose integration raised an unexpected exception."""
 FUTURE_POSE = "pose_from_the_future"
 """Reason code of a pose stamped more than the pose buffer's span after ``now``: taking it
 would push every real pose out of the buffer and stop mapping until the clock caught up."""
@@ -85,6 +89,8 @@ class ScanPipeline:
         self.map_frame = map_frame
         self.stats = PipelineStats()
         self.paused = False
+        self.on_internal_error: Callable[[str], None] | None = None
+        """Called with the traceback text of an unexpected exception while integrating."""
 
     @property
     def scans_waiting(self) -> int:
@@ -142,6 +148,11 @@ class ScanPipeline:
                 self.mapper.insert_scan(result.item.scan, result.pose.compose(self.laser_offset))
             except ScanRejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
+                continue
+            except Exception:  # a bug or MemoryError: count it, keep the other scans going
+                self.stats.scans_rejected[INTERNAL_ERROR] += 1
+                if self.on_internal_error is not None:
+                    self.on_internal_error(traceback.format_exc())
                 continue
             finished = time.perf_counter()
             self.stats.integration_seconds.append(finished - started)

@@ -64,7 +64,14 @@ class PoseBuffer:
         return self._stamps[-1] - self._stamps[0] if self._stamps else 0.0
 
     def add(self, stamp: float, pose: Pose2D) -> None:
-        """Insert a pose (out of order is fine; an equal stamp replaces)."""
+        """Insert a pose (out of order is fine; an equal stamp replaces).
+
+        A pose older than the newest one by more than ``span`` means the clock jumped back
+        (a simulator or a looping bag restarted): the buffer starts again from it, rather
+        than dropping every pose from now on as too old.
+        """
+        if self._stamps and stamp < self._stamps[-1] - self.span:
+            self.clear()
         index = bisect.bisect_left(self._stamps, stamp)
         if index < len(self._stamps) and self._stamps[index] == stamp:
             self._poses[index] = pose

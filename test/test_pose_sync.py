@@ -207,3 +207,15 @@ def test_clear_forgets_poses_and_waiting_scans():
     sync.add_scan(2.0, "w", now=1.0)
     sync.clear()
     assert sync.waiting == 0 and len(sync.poses) == 0
+
+
+def test_a_clock_jump_back_restarts_the_buffer_instead_of_starving_it():
+    buffer = PoseBuffer(span=30.0)
+    for t in range(1000, 1011):
+        buffer.add(float(t), Pose2D(float(t), 0.0, 0.0))
+    for t in range(1, 12):  # the simulator restarted: time runs from 1 s again
+        buffer.add(float(t), Pose2D(float(t), 0.0, 0.0))
+    assert (buffer.oldest, buffer.newest, len(buffer)) == (1.0, 11.0, 11)
+    assert buffer.interpolate(5.5, tolerance=1.0) == Pose2D(5.5, 0.0, 0.0)
+    buffer.add(0.5, Pose2D(0.0, 0.0, 0.0))  # late, but within the span of the newest: kept
+    assert len(buffer) == 12
