@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import zlib
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -28,6 +29,8 @@ from .scan import Pose2D
 SENTINEL_MARGIN = 0.05
 """Readings within this many metres of the log's largest reading are no-return."""
 LASER_MESSAGES = ("FLASER", "ROBOTLASER1")
+MAX_STAMP = 9.2e9
+"""Largest stamp in seconds that fits int64 nanoseconds (year 2262)."""
 
 
 class CarmenError(ValueError):
@@ -68,7 +71,7 @@ class _RawScan:
     ranges: np.ndarray
     angle_min: float
     angle_increment: float
-    device_max: float
+    device_max: float  # the laser's maximum range where the line states it, else inf
     pose: Pose2D
 
 
@@ -81,7 +84,7 @@ def read_lines(path: str | Path) -> list[str]:
     try:
         with opener(path, "rt", encoding="utf-8", errors="replace") as handle:
             return handle.read().splitlines()
-    except (OSError, EOFError) as error:
+    except (OSError, EOFError, zlib.error) as error:
         raise CarmenError(f"cannot read {path}: {error}") from None
 
 
@@ -107,15 +110,17 @@ def parse_log(lines: Iterable[str], no_return_above: float | None = None) -> Car
                 raw.append(scan)
     if not log.message_counts or (not raw and log.malformed > sum(log.message_counts.values())):
         raise CarmenError("no CARMEN messages found")
-    threshold = no_return_above if no_return_above is not None else _sentinel_threshold(raw)
+    largest = max((float(np.max(scan.ranges)) for scan in raw), default=math.inf)
+    threshold = no_return_above if no_return_above is not None else largest - SENTINEL_MARGIN
     log.no_return_above = threshold
+    limit = threshold if math.isfinite(threshold) else largest  # every scan's range_max
     stamps, log.retimed = spread_repeated_stamps(np.array([scan.stamp for scan in raw]))
     for scan, stamp in zip(raw, stamps.tolist(), strict=True):
         ranges = scan.ranges.copy()
         no_return = ranges > threshold
         log.no_return_readings += int(np.count_nonzero(no_return))
         ranges[no_return] = np.inf
-        range_max = min(scan.device_max, threshold) if math.isfinite(threshold) else scan.device_max
+        range_max = min(scan.device_max, limit)
         log.scans.append(
             CarmenScan(stamp, ranges, scan.angle_min, scan.angle_increment, range_max, scan.pose)
         )
@@ -147,19 +152,17 @@ def spread_repeated_stamps(stamps: np.ndarray) -> tuple[np.ndarray, int]:
     return out, changed
 
 
-def _sentinel_threshold(scans: list[_RawScan]) -> float:
-    if not scans:
-        return math.inf
-    largest = max(float(np.max(s.ranges)) for s in scans if s.ranges.size)
-    return largest - SENTINEL_MARGIN
-
-
 def _floats(fields: list[str]) -> np.ndarray | None:
     try:
         values = np.array(fields, dtype=np.float64)
     except ValueError:
         return None
     return values if np.all(np.isfinite(values)) else None
+
+
+def _usable_stamp(stamp: float) -> bool:
+    """A stamp a bag can hold: positive and within int64 nanoseconds."""
+    return 0.0 < stamp < MAX_STAMP
 
 
 def _parse_flaser(fields: list[str]) -> _RawScan | None:
@@ -175,8 +178,10 @@ def _parse_flaser(fields: list[str]) -> _RawScan | None:
     ranges = numbers[:count].astype(np.float32)
     x, y, theta = numbers[count : count + 3]
     stamp = numbers[-1]
+    if not _usable_stamp(stamp):
+        return None
     increment = math.pi / (count - 1)
-    return _RawScan(stamp, ranges, -math.pi / 2, increment, float(np.max(ranges)), Pose2D(x, y, theta))
+    return _RawScan(stamp, ranges, -math.pi / 2, increment, math.inf, Pose2D(x, y, theta))
 
 
 def _parse_robotlaser(fields: list[str]) -> _RawScan | None:
@@ -195,6 +200,8 @@ def _parse_robotlaser(fields: list[str]) -> _RawScan | None:
     start_angle, _fov, resolution, max_range, _accuracy = header
     ranges = numbers[:count].astype(np.float32)
     x, y, theta = numbers[count : count + 3]
+    if not _usable_stamp(numbers[-1]):
+        return None
     return _RawScan(
         numbers[-1], ranges, float(start_angle), float(resolution), float(max_range), Pose2D(x, y, theta)
     )

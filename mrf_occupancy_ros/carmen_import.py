@@ -12,6 +12,8 @@ readings become +inf (REP 117). Malformed lines are counted and reported, never 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,23 +33,36 @@ class ImportResult:
 
 
 def import_log(log: CarmenLog, out: str | Path, storage: str = "mcap", source: str = "") -> ImportResult:
-    """Write the scans and laser poses of ``log`` to the new bag ``out``; raises BagError."""
+    """Write the scans and laser poses of ``log`` to the new bag ``out``; raises BagError.
+
+    The bag is written beside ``out`` and renamed into place when complete, so a failed
+    import leaves nothing behind.
+    """
+    out = Path(out)
+    staging = out.with_name(f".{out.name}.partial")
+    shutil.rmtree(staging, ignore_errors=True)
     custom = {"mrf_import_carmen": source} if source else None
-    with BagWriter(out, storage, custom_data=custom) as bag:
-        for scan in log.scans:
-            stamp = round(scan.stamp * NS)
-            pose = scan.laser_pose
-            bag.write("/pose", pose_stamped(stamp, "map", pose.x, pose.y, pose.yaw), log_time_ns=stamp - 1)
-            bag.write_scan(
-                "/scan",
-                stamp,
-                "laser",
-                scan.ranges,
-                angle_min=scan.angle_min,
-                angle_increment=scan.angle_increment,
-                range_min=0.0,
-                range_max=scan.range_max,
-            )
+    try:
+        with BagWriter(staging, storage, custom_data=custom) as bag:
+            for scan in log.scans:
+                stamp = round(scan.stamp * NS)
+                pose = scan.laser_pose
+                bag.write(
+                    "/pose", pose_stamped(stamp, "map", pose.x, pose.y, pose.yaw), log_time_ns=stamp - 1
+                )
+                bag.write_scan(
+                    "/scan",
+                    stamp,
+                    "laser",
+                    scan.ranges,
+                    angle_min=scan.angle_min,
+                    angle_increment=scan.angle_increment,
+                    range_min=0.0,
+                    range_max=scan.range_max,
+                )
+        os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return ImportResult(len(log.scans), log.malformed, log.no_return_readings, log.no_return_above)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import math
 import subprocess
 import sys
@@ -107,3 +108,19 @@ def test_existing_output_is_refused(tmp_path: Path, capsys) -> None:
     (tmp_path / "bag").mkdir()
     assert main([str(log), str(tmp_path / "bag")]) == 2
     assert "already exists" in capsys.readouterr().err
+
+
+def test_unusable_stamps_and_corrupt_gzip_are_handled(tmp_path: Path, capsys) -> None:
+    log = tmp_path / "room.log"
+    write_log(log)
+    lines = log.read_text().splitlines()
+    lines.append(room_scan(0.0, 0.0, 0.0, 1e300))  # beyond int64 nanoseconds
+    lines.append(room_scan(0.0, 0.0, 0.0, -5.0))
+    log.write_text("\n".join(lines) + "\n")
+    assert main([str(log), str(tmp_path / "bag")]) == 0
+    assert "3 malformed" in capsys.readouterr().out
+    corrupt = tmp_path / "corrupt.log.gz"
+    corrupt.write_bytes(gzip.compress(log.read_bytes())[:40] + b"\xff" * 200)
+    assert main([str(corrupt), str(tmp_path / "bag2")]) == 2
+    assert not (tmp_path / "bag2").exists()
+    assert not list(tmp_path.glob(".*partial"))
