@@ -17,8 +17,8 @@ newest integrated scan.
 from __future__ import annotations
 
 import copy
-import math
 import multiprocessing
+import signal
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -148,16 +148,16 @@ class MapSource:
     current: OnlineMapper
     stats: PipelineStats
     base: OnlineMapper | None = None
-    base_stamp: float | None = None
+    base_stamp_ns: int | None = None
 
     @property
     def revision(self) -> tuple[int, int]:
         return (self.index, self.current.revision)
 
     @property
-    def stamp(self) -> float | None:
-        """Newest integrated scan stamp (s), None before the first."""
-        stamps = [s for s in (self.base_stamp, self.stats.newest_integrated_stamp) if s is not None]
+    def stamp_ns(self) -> int | None:
+        """Newest integrated scan stamp (ns), None before the first."""
+        stamps = [s for s in (self.base_stamp_ns, self.stats.newest_integrated_stamp_ns) if s is not None]
         return max(stamps) if stamps else None
 
     def maps(self) -> OnlineMapper:
@@ -166,12 +166,6 @@ class MapSource:
         combined = copy.deepcopy(self.base)
         add_maps(combined, self.current)
         return combined
-
-
-def stamp_ns(seconds: float) -> int:
-    """Integer nanoseconds of float seconds, rounded as the node rounds its header stamps."""
-    whole = math.floor(seconds)
-    return whole * 1_000_000_000 + round((seconds - whole) * 1e9)
 
 
 class MapTimeline:
@@ -211,13 +205,13 @@ class MapTimeline:
             self._publish(max(self._next_tick, self._end), source)
 
     def _publish(self, tick_ns: int, source: MapSource) -> None:
-        stamp = source.stamp
+        stamp = source.stamp_ns
         if source.revision == self._published or stamp is None:
             return
         self._published = source.revision
         maps = source.maps()
         for topic, values in (("/map", maps.filtered_values), ("/map_raw", maps.raw_values)):
-            grid = occupancy_grid(stamp_ns(stamp), self.frame, values, maps.resolution, maps.origin)
+            grid = occupancy_grid(stamp, self.frame, values, maps.resolution, maps.origin)
             self.writer.write(topic, grid, log_time_ns=tick_ns, qos=LATCHED_QOS)
             self.count += 1
 
@@ -315,7 +309,12 @@ def _map_bags(
     parallel = jobs > 1 and len(plans) > 1 and not config.clamp
     runs: list[BagRun] = []
     if parallel:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(plans)), mp_context=_spawn()) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(jobs, len(plans)),
+            mp_context=_spawn(),
+            initializer=signal.signal,  # Ctrl-C stops the parent; workers just end with it
+            initargs=(signal.SIGINT, signal.SIG_IGN),
+        ) as pool:
             futures = [pool.submit(_map_bag_alone, plan, values, track) for plan in plans]
             for future in futures:
                 runs.append(future.result())
@@ -328,7 +327,7 @@ def _map_bags(
         if timeline is not None:
             notes.append("--jobs: maps.mcap holds the final maps only")
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
-            timeline.finish(MapSource(0, combined, runs[-1].stats, base_stamp=_newest(runs)))
+            timeline.finish(MapSource(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
         shared = TrackedMapper(config, track) if config.clamp else None
         combined = None
@@ -362,8 +361,9 @@ def _map_bags(
     return MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes)
 
 
-def _newest(runs: list[BagRun]) -> float | None:
-    stamps = [r.stats.newest_integrated_stamp for r in runs if r.stats.newest_integrated_stamp is not None]
+def _newest(runs: list[BagRun]) -> int | None:
+    stamps = [run.stats.newest_integrated_stamp_ns for run in runs]
+    stamps = [stamp for stamp in stamps if stamp is not None]
     return max(stamps) if stamps else None
 
 

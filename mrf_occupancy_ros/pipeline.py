@@ -49,12 +49,6 @@ class PipelineStats:
     latency_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
     """Receipt of a scan message to the end of its integration (includes waiting for a pose)."""
 
-    @property
-    def newest_integrated_stamp(self) -> float | None:
-        """Stamp of the newest integrated scan in seconds (None before the first)."""
-        stamp = self.newest_integrated_stamp_ns
-        return None if stamp is None else stamp * 1e-9
-
     def integration_percentile(self, q: float) -> float:
         """q-th percentile (0..100) of recent per-scan integration times, seconds."""
         return float(np.percentile(self.integration_seconds, q)) if self.integration_seconds else 0.0

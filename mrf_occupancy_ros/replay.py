@@ -156,6 +156,17 @@ def _bag_entry(plan: BagPlan, stats: PipelineStats, seconds: float) -> dict[str,
     }
 
 
+def nothing_mapped_reason(summary: dict[str, Any]) -> str:
+    """Why no scan was integrated, from the summary's counts, in a few words."""
+    parts = [f"{summary['scans_read']} scans read"]
+    for kind in ("scans", "poses"):
+        rejected = summary[f"{kind}_rejected"]
+        if rejected:
+            reasons = ", ".join(f"{reason} {count}" for reason, count in rejected.items())
+            parts.append(f"{kind} rejected: {reasons}")
+    return "; ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     bags, values, params_source = load_values(args)
     mapper_config(values)  # fail early on a parameter set the core cannot use
@@ -182,6 +193,10 @@ def run(args: argparse.Namespace) -> int:
             mapper.raw, mapper.filtered,
         )  # fmt: skip
         summary, truth, views = offline_summary(result, args.jobs), result.truth, result.views
+    if summary["scans_integrated"] == 0:
+        write_summary(out, summary)
+        reason = nothing_mapped_reason(summary)
+        raise ReplayError(f"no scan was integrated ({reason}); see {out / 'summary.json'}")
     summary["map"] = map_summary(maps)
     summary["parameters_from"] = params_source
     summary["parameters"] = values

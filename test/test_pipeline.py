@@ -92,7 +92,7 @@ def mapped() -> ScanPipeline:
 def test_good_scans_are_integrated(mapped):
     stats = mapped.stats
     assert stats.scans_received == 5 and stats.poses_received == 20 and not stats.scans_rejected
-    assert stats.newest_integrated_stamp == pytest.approx(11.25)
+    assert stats.newest_integrated_stamp_ns == 11_250_000_000
     assert len(stats.integration_seconds) == 5 and stats.integration_percentile(50) > 0.0
     assert mapped.mapper.observed.any() and mapped.mapper.revision == 5
 

@@ -94,11 +94,12 @@ def test_timeline_publishes_every_period_of_bag_time_only_when_changed(corridor_
     assert 19 <= len(times) <= 21  # the 19 s drive: once a second while the map changes
     with BagReader(out / "maps.mcap") as reader:
         stamps = [m.message.header.stamp for m in reader.messages(["/map"])]
-    last_scan = max(
-        m.message.header.stamp.sec + 1e-9 * m.message.header.stamp.nanosec
+    scan_stamps = {
+        (m.message.header.stamp.sec, m.message.header.stamp.nanosec)
         for m in BagReader(CORRIDOR).messages(["/scan"])
-    )
-    assert stamps[-1].sec + 1e-9 * stamps[-1].nanosec == pytest.approx(last_scan, abs=1e-6)
+    }
+    assert all((stamp.sec, stamp.nanosec) in scan_stamps for stamp in stamps)  # exact, to the ns
+    assert (stamps[-1].sec, stamps[-1].nanosec) == max(scan_stamps)
 
 
 def test_the_corridor_reproduces_the_papers_result(corridor_run):
