@@ -41,12 +41,18 @@ class MapFile:
     free_thresh: float = 0.25
 
 
-def occupancy_to_pixels(values: np.ndarray, mode: str = "trinary") -> np.ndarray:
-    """uint8 image (first row = highest y) of OccupancyGrid values."""
+def occupancy_to_pixels(
+    values: np.ndarray, mode: str = "trinary", occupied_thresh: float = 0.65, free_thresh: float = 0.25
+) -> np.ndarray:
+    """uint8 image (first row = highest y) of OccupancyGrid values.
+
+    Trinary images classify any values, trinary (0 / 100 / -1) or percentages (scale
+    output): occupied above occupied_thresh, free below free_thresh, else unknown.
+    """
     if mode == "trinary":
         pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
-        pixels[values == 0] = FREE_PIXEL
-        pixels[values == 100] = OCCUPIED_PIXEL
+        pixels[(values >= 0) & (values < 100.0 * free_thresh)] = FREE_PIXEL
+        pixels[values > 100.0 * occupied_thresh] = OCCUPIED_PIXEL
     elif mode == "scale":
         known = values >= 0
         pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
@@ -90,13 +96,17 @@ def write_map(
     occupied_thresh: float = 0.65,
     free_thresh: float = 0.25,
 ) -> Path:
-    """Write ``<stem>.pgm`` and ``<stem>.yaml`` (map_server format); returns the YAML path."""
+    """Write ``<stem>.pgm`` and ``<stem>.yaml`` (map_server format); returns the YAML path.
+
+    Prefer trinary files for maps that planners load: a scale-mode PGM has no way to mark
+    unknown cells for map_server (it reads unknown from a PNG's alpha channel only).
+    """
     validate_thresholds(occupied_thresh, free_thresh)
-    if mode == "trinary":  # pixel 205 (occupancy 0.196) must load as unknown, not free
-        free_thresh = min(free_thresh, UNKNOWN_PIXEL_FREE_THRESH)
     yaml_path = Path(yaml_path).with_suffix(".yaml")
     image_path = yaml_path.with_suffix(".pgm")
-    pixels = occupancy_to_pixels(values, mode)
+    pixels = occupancy_to_pixels(values, mode, occupied_thresh, free_thresh)
+    if mode == "trinary":  # pixel 205 (occupancy 0.196) must load as unknown, not free
+        free_thresh = min(free_thresh, UNKNOWN_PIXEL_FREE_THRESH)
     header = f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii")
     image_path.write_bytes(header + pixels.tobytes())
     metadata = {

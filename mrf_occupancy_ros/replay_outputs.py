@@ -58,12 +58,15 @@ def compute_metrics(maps: FinalMaps, truth: World, views: list[ScanView]) -> dic
 
 
 def write_map_files(out: Path, maps: FinalMaps, values: dict[str, Value]) -> list[Path]:
-    """map_raw / map_filtered PGM + YAML and maps.png; returns the files written."""
+    """map_raw / map_filtered PGM + YAML (trinary, whatever output_mode: what map_server
+    loads with unknown cells kept unknown) and maps.png; returns the files written."""
     mode = str(values["output_mode"])
     thresholds = {name: float(values[name]) for name in ("occupied_thresh", "free_thresh")}
     written: list[Path] = []
     for name, grid in (("map_raw", maps.raw_values), ("map_filtered", maps.filtered_values)):
-        yaml_path = write_map(out / f"{name}.yaml", grid, maps.resolution, maps.origin, mode, **thresholds)
+        yaml_path = write_map(
+            out / f"{name}.yaml", grid, maps.resolution, maps.origin, "trinary", **thresholds
+        )
         written += [yaml_path.with_suffix(".pgm"), yaml_path]
     figure = out / "maps.png"
     layers = [maps.raw_values, maps.filtered_values]
