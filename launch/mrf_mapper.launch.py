@@ -2,7 +2,11 @@
 
     ros2 launch mrf_occupancy_ros mrf_mapper.launch.py
     ros2 launch mrf_occupancy_ros mrf_mapper.launch.py params_file:=/path/to/params.yaml \
-        scan_topic:=/front/scan pose_topic:=/amcl_pose map_topic:=/map map_raw_topic:=/map_raw
+        scan_topic:=/front/scan pose_topic:=/robot/pose map_topic:=/map map_raw_topic:=/map_raw
+
+The pose topic's type is the params file's ``pose_type`` (PoseStamped by default; set it
+to nav_msgs/msg/Odometry or geometry_msgs/msg/PoseWithCovarianceStamped there). Poses
+must come at least as often as pose_tolerance allows around each scan's stamp.
 """
 
 import os
