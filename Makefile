@@ -12,7 +12,7 @@ TOOLS := pytest hypothesis ruff colcon-core colcon-ros colcon-python-setup-py
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean figures real-data bench
+.PHONY: run test lint setup clean figures real-data bench soak
 
 setup: $(STAMP)
 
@@ -40,6 +40,10 @@ real-data: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/mrf_bench --out docs/performance
+
+# The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.
+soak: $(STAMP)
+	$(BIN)/python -m pytest -m soak -s test/test_soak.py
 
 clean:
 	rm -rf $(VENV) build install log mrf_output .pytest_cache

@@ -31,6 +31,8 @@ mrf_mapper:
     kernel_size: 3                             # n_v of the paper kernel (odd, 3..31).
     sigma2: 0.25                               # sigma^2 of the MRF likelihood (larger = smoother).
     exact_eps: 0.001                           # Mass the exact kernel may drop at its window edge.
+    filter_mode: linear                        # What map shows: linear (the paper's v_n (*) L) or gated
+                                               # (linear, but raw obstacles hit twice or in a line are kept).
     # Output.
     output_mode: trinary                       # OccupancyGrid values: trinary (0/100/-1) or scale (0..100/-1).
     occupied_thresh: 0.65                      # Probability above which a cell is occupied.
@@ -40,3 +42,11 @@ mrf_mapper:
     # Files.
     map_save_dir: mrf_maps                     # Folder ~/save_map writes into (nothing is written outside it).
     save_on_shutdown: false                    # Save both maps on SIGINT / SIGTERM.
+    # Mapper state (raw and filtered log-odds): loaded at start, saved atomically on ~/save_map,
+    # every autosave_period and at shutdown, so a restarted node continues the same map.
+    state_path: ""                             # [start] State file, '' = off; relative = to the working
+                                               # directory at start; no '..'. Only its folder is written.
+    autosave_period: 0.0                       # [start] Seconds between saves of a changed state, 0 = off.
+    on_bad_state: refuse                       # [start] Unusable state file (truncated, damaged, foreign,
+                                               # other parameters): refuse (exit 2) or start_fresh
+                                               # (the file is renamed <name>.bad-<time>, the map starts empty).

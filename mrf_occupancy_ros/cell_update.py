@@ -9,6 +9,9 @@ For the cells c of a ScanCells with update D (grid layers as in mapper.LAYERS):
    in float64 (a correlation, like filtering.filter_update), filtered_known[t] = True and
    filtered_values[t] refreshed. So F += v_n (*) D touches only the scan's cells and their
    kernel neighbourhood, never the rest of the scan's bounding box.
+3. filtered_values shows the filter mode's log-odds G (filter_modes): F itself (linear)
+   or the gated map, which also depends on L within 1 cell, so its values are refreshed
+   within filter_modes.value_radius (max(r, 1)) of the scan's cells.
 
 Two engines do exactly the same float operations in the same order per cell, so their
 maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells.
@@ -24,16 +27,19 @@ import numpy as np
 
 from . import compiled
 from .conversions import log_odds, occupancy_values
+from .filter_modes import gate_thresholds, published_at, value_radius
 from .grid import CellBox
 from .sensor_model import ScanCells
 
 FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
 """The layers compiled.apply_cells updates, in its argument order."""
+_NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
 
 
 @dataclass(frozen=True)
 class UpdateRule:
-    """What a scan does to the layers: the kernel, whether F is kept, clamping and values."""
+    """What a scan does to the layers: the kernel, whether F is kept, clamping, values and
+    the filter mode (``l_occ``: the sensor's hit log-odds, for the gated mode)."""
 
     kernel: np.ndarray  # float64 v_n, odd square
     filter_enabled: bool = True
@@ -41,6 +47,20 @@ class UpdateRule:
     output_mode: str = "trinary"
     occupied_thresh: float = 0.65
     free_thresh: float = 0.25
+    filter_mode: str = "linear"
+    l_occ: float = log_odds(0.9)
+
+    @property
+    def value_radius(self) -> int:
+        return value_radius(self.filter_mode, self.kernel.shape[0] // 2)
+
+    def published(self, layers: Mapping[str, np.ndarray], width: int, cells: np.ndarray) -> np.ndarray:
+        """The filter mode's log-odds G at flat grid indices ``cells`` (filter_modes)."""
+        names = ("raw", "filtered", "observed")
+        return published_at(
+            self.filter_mode, cells, *(_flat(layers[name]) for name in names), width,
+            *gate_thresholds(self.occupied_thresh, self.l_occ),
+        )  # fmt: skip
 
     def values(self, log_odds_values: np.ndarray) -> np.ndarray:
         """OccupancyGrid values of known cells (conversions.occupancy_values)."""
@@ -78,24 +98,32 @@ def apply_cells(
     box, kernel = cells.box, rule.kernel
     trinary = rule.output_mode == "trinary"
     clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
+    occupied_above, confident_above = gate_thresholds(rule.occupied_thresh, rule.l_occ)
     compiled.apply_cells(
         cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
         grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
         *(_flat(layers[name]) for name in FLAT_LAYERS),
         kernel, rule.filter_enabled, rule.clamp is not None, np.float32(clamp_min), np.float32(clamp_max),
-        trinary, np.float32(log_odds(rule.occupied_thresh)), np.float32(log_odds(rule.free_thresh)),
+        trinary, occupied_above, np.float32(log_odds(rule.free_thresh)),
+        rule.filter_mode == "gated", confident_above,
     )  # fmt: skip
-    if trinary:
-        return
-    flat = grid_index(cells, grid_box)
-    raw = _flat(layers["raw"])
-    _flat(layers["raw_values"])[flat] = rule.values(raw[flat])
-    if rule.filter_enabled:
-        radius = kernel.shape[0] // 2
-        wide = box.dilated(radius)
+    if not trinary:
+        flat = grid_index(cells, grid_box)
+        _flat(layers["raw_values"])[flat] = rule.values(_flat(layers["raw"])[flat])
+    # The compiled kernel wrote trinary values within the kernel radius; the rest here.
+    if rule.filter_enabled and not (trinary and rule.value_radius == kernel.shape[0] // 2):
+        radius = rule.value_radius
         dilated = compiled.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
-        flat = grid_index(ScanCells(wide, dilated, np.empty(0, np.float32)), grid_box)
-        _flat(layers["filtered_values"])[flat] = rule.values(_flat(layers["filtered"])[flat])
+        _refresh_filtered_values(layers, grid_box, ScanCells(box.dilated(radius), dilated, _NO_DELTA), rule)
+
+
+def _refresh_filtered_values(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, targets: ScanCells, rule: UpdateRule
+) -> None:
+    """filtered_values at the cells of ``targets`` (their delta unused) from the layers."""
+    flat = grid_index(targets, grid_box)
+    published = rule.published(layers, grid_box.x1 - grid_box.x0, flat)
+    _flat(layers["filtered_values"])[flat] = rule.values(published)
 
 
 def apply_cells_numpy(
@@ -132,8 +160,24 @@ def apply_cells_numpy(
             sums[target] += rule.kernel[a, b] * applied
             reached[target] = True
     local = np.flatnonzero(reached)
-    flat = grid_index(ScanCells(wide, local, np.empty(0, np.float32)), grid_box)
-    filtered = _flat(layers["filtered"])
-    filtered[flat] += sums[local].astype(np.float32)
+    flat = grid_index(ScanCells(wide, local, _NO_DELTA), grid_box)
+    _flat(layers["filtered"])[flat] += sums[local].astype(np.float32)
     _flat(layers["filtered_known"])[flat] = True
-    _flat(layers["filtered_values"])[flat] = rule.values(filtered[flat])
+    near = rule.value_radius
+    targets = ScanCells(wide, local, _NO_DELTA) if near == radius else _within(cells, near)
+    _refresh_filtered_values(layers, grid_box, targets, rule)
+
+
+def _within(cells: ScanCells, radius: int) -> ScanCells:
+    """The cells within ``radius`` (Chebyshev) of the cells of ``cells``, ascending in the
+    row-major order of its box grown by ``radius`` (delta unused)."""
+    box = cells.box
+    wide = box.dilated(radius)
+    wide_width = wide.x1 - wide.x0
+    rows, cols = np.divmod(cells.index, box.x1 - box.x0)
+    source = (rows + radius) * wide_width + cols + radius
+    reached = np.zeros(wide.cells, dtype=bool)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            reached[source + dy * wide_width + dx] = True
+    return ScanCells(wide, np.flatnonzero(reached), _NO_DELTA)

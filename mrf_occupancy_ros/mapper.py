@@ -8,7 +8,10 @@ kernel) are applied to the scan's box by FFT instead.
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
-refreshed only where a scan changed them, so publishing is a copy.
+refreshed only where a scan changed them, so publishing is a copy. The filtered values
+show the filter mode's log-odds (filter_modes): F (``linear``) or the ``gated`` map, which
+keeps supported or confident raw obstacles that F would erode; they are refreshed within
+``margin`` (max(r, 1) when gated) of the cells a scan observed.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 from . import compiled
 from .cell_update import UpdateRule, apply_cells
 from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
+from .filter_modes import gate_thresholds, published_log_odds, validate_filter_mode, value_radius
 from .filtering import DIRECT_MAX_TAPS, dilate_known, filter_map, filter_update
 from .grid import CellBox, GrowingGrid, Layer, MapCapacityError
 from .kernel import make_kernel
@@ -38,12 +42,17 @@ LAYERS = {
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Which kernel v_n: ``paper`` (n_v = size) or ``exact`` (cut at 1 - exact_eps mass)."""
+    """Which kernel v_n: ``paper`` (n_v = size) or ``exact`` (cut at 1 - exact_eps mass),
+    and what the filtered map shows: ``filter_mode`` (filter_modes.FILTER_MODES)."""
 
     mode: str = "paper"
     size: int = 3
     sigma2: float = 0.25
     exact_eps: float = 1e-3
+    filter_mode: str = "linear"
+
+    def __post_init__(self) -> None:
+        validate_filter_mode(self.filter_mode)
 
     def kernel(self) -> np.ndarray:
         return make_kernel(self.mode, self.size, self.sigma2, self.exact_eps)
@@ -126,6 +135,11 @@ class OnlineMapper:
     def radius(self) -> int:
         return self.kernel.shape[0] // 2
 
+    @property
+    def margin(self) -> int:
+        """Cells around a scan's cells whose filtered values the scan may change."""
+        return value_radius(self.config.filter.filter_mode, self.radius)
+
     # -- layers ---------------------------------------------------------------------
     @property
     def raw(self) -> np.ndarray:
@@ -166,7 +180,7 @@ class OnlineMapper:
         if beams.count == 0:
             return InsertResult(0, None)
         try:
-            self.grid.ensure(beams.box.dilated(self.radius))
+            self.grid.ensure(beams.box.dilated(self.margin))
         except MapCapacityError as error:
             raise ScanRejected(MAP_TOO_LARGE, str(error)) from None
         cells = scan_cells(beams, self.config.sensor, self.use_compiled)
@@ -174,7 +188,7 @@ class OnlineMapper:
 
     def apply_update(self, update: ScanUpdate) -> InsertResult:
         """Add one update D to L and v_n (*) D to F (the grid must already hold the update's
-        box dilated by the kernel radius; D is 0 where ``update.observed`` is False)."""
+        box dilated by ``margin``; D is 0 where ``update.observed`` is False)."""
         return self._apply_cells(ScanCells.of_update(update)) if self._sparse else self._apply_dense(update)
 
     @property
@@ -191,10 +205,12 @@ class OnlineMapper:
             output.mode,
             output.occupied_thresh,
             output.free_thresh,
+            config.filter.filter_mode,
+            config.sensor.l_occ,
         )
         apply_cells(self.grid.layers, self.grid.box, cells, rule, self.use_compiled)
         self.revision += 1
-        return InsertResult(int(cells.index.size), cells.box.dilated(self.radius))
+        return InsertResult(int(cells.index.size), cells.box.dilated(self.margin))
 
     def _apply_dense(self, update: ScanUpdate) -> InsertResult:
         rows, cols = self.grid.slices(update.box)
@@ -211,25 +227,30 @@ class OnlineMapper:
         wide_rows, wide_cols = self.grid.slices(wide)
         self.filtered[wide_rows, wide_cols] += filter_update(applied, self.kernel)
         self.filtered_known[wide_rows, wide_cols] |= dilate_known(update.observed, self.radius, pad=True)
-        self._refresh_values(wide)
+        changed = update.box.dilated(self.margin)
+        self._refresh_values(changed)
         self.revision += 1
-        return InsertResult(int(np.count_nonzero(update.observed)), wide)
+        return InsertResult(int(np.count_nonzero(update.observed)), changed)
 
     def set_filter(self, filter_config: FilterConfig) -> None:
-        """Use another kernel: F is recomputed from L in one pass (F == v_n (*) L).
+        """Use another kernel: F is recomputed from L in one pass (F == v_n (*) L); with
+        only another filter mode, F is kept and the filtered values are recomputed.
 
         Raises ValueError (bad parameters) or MapCapacityError, changing nothing.
         """
         kernel = filter_config.kernel()
         observed_box = self._observed_box()
+        margin = value_radius(filter_config.filter_mode, kernel.shape[0] // 2)
         if observed_box is not None:
-            self.grid.ensure(observed_box.dilated(kernel.shape[0] // 2))
+            self.grid.ensure(observed_box.dilated(margin))
+        same_kernel = replace(filter_config, filter_mode=self.config.filter.filter_mode) == self.config.filter
         self.kernel = kernel
         self.config = replace(self.config, filter=filter_config)
         if not self.config.filter_enabled:
             return
-        self.grid["filtered"][...] = filter_map(self.raw, kernel)
-        self.grid["filtered_known"][...] = dilate_known(self.observed, self.radius, pad=False)
+        if not same_kernel:
+            self.grid["filtered"][...] = filter_map(self.raw, kernel)
+            self.grid["filtered_known"][...] = dilate_known(self.observed, self.radius, pad=False)
         self._refresh_values(self.grid.box)
         self.revision += 1
 
@@ -271,16 +292,35 @@ class OnlineMapper:
         self._refresh_values(box)
         self.revision += 1
 
+    def published_log_odds(self, box: CellBox | None = None) -> np.ndarray:
+        """The log-odds behind ``filtered_values`` over ``box`` (default: the whole map):
+        F in the linear filter mode, the gated map in the gated one (filter_modes)."""
+        grid = self.grid.box
+        box = grid if box is None else box
+        wide = box.dilated(1)  # the gate looks at the 8 neighbours; beyond the grid is unobserved
+        outer = CellBox(
+            max(wide.x0, grid.x0), max(wide.y0, grid.y0), min(wide.x1, grid.x1), min(wide.y1, grid.y1)
+        )
+        rows, cols = self.grid.slices(outer)
+        published = published_log_odds(
+            self.config.filter.filter_mode,
+            self.raw[rows, cols],
+            self.filtered[rows, cols],
+            self.observed[rows, cols],
+            *gate_thresholds(self.config.output.occupied_thresh, self.config.sensor.l_occ),
+        )
+        return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
+
     # -- internals ------------------------------------------------------------------
     def _refresh_values(self, box: CellBox) -> None:
         rows, cols = self.grid.slices(box)
         out = self.config.output
         for log_odds, known, values in (
-            ("raw", "observed", "raw_values"),
-            ("filtered", "filtered_known", "filtered_values"),
+            (self.raw[rows, cols], "observed", "raw_values"),
+            (self.published_log_odds(box), "filtered_known", "filtered_values"),
         ):
             self.grid[values][rows, cols] = occupancy_values(
-                self.grid[log_odds][rows, cols],
+                log_odds,
                 self.grid[known][rows, cols],
                 out.mode,
                 out.occupied_thresh,

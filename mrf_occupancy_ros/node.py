@@ -10,6 +10,8 @@ Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; dep
 ``pose`` (type per ``pose_type``; reliable, depth 100). Publishes ``map`` (filtered), ``map_raw``
 and ``map_metadata`` (reliable, transient_local, depth 1) every ``publish_period`` seconds
 when the map changed, and ``/diagnostics``. Services ``~/save_map``, ``~/reset``, ``~/pause``.
+With ``state_path`` set, the map continues from the state file at start and is saved to it
+on ``~/save_map``, every ``autosave_period`` seconds and at shutdown (node_state).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from . import params
 from .grid import MapCapacityError
 from .map_io import write_map
 from .mapper import OnlineMapper
+from .node_state import StateFile, path_error
 from .params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
 from .pipeline import PAUSED, pipeline_from_params
 from .ros_messages import (
@@ -55,6 +58,7 @@ from .ros_messages import (
     pipeline_values,
     time_msg,
 )
+from .state import StateError
 
 POSE_MESSAGES = {
     "geometry_msgs/msg/PoseStamped": PoseStamped,
@@ -103,7 +107,7 @@ def write_maps(directory: Path, mapper: OnlineMapper) -> list[Path]:
                 values,
                 mapper.resolution,
                 mapper.origin,
-                output.mode,
+                "trinary",  # map_server keeps unknown cells unknown only in trinary PGMs
                 output.occupied_thresh,
                 output.free_thresh,
             )
@@ -132,19 +136,26 @@ class MrfMapperNode(Node):
         self._settings: dict[str, Value] = {
             spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS
         }
-        errors = [error for spec in PARAMETERS if (error := spec.check(self._settings[spec.name]))]
+        errors = [
+            error
+            for name, value in self._settings.items()
+            if (error := SPECS[name].check(value) or path_error(name, value))
+        ]
         if errors:
             raise StartupError("; ".join(errors))
         settings = self._settings
+        state_path, on_bad_state = str(settings["state_path"]), str(settings["on_bad_state"])
+        self.state = StateFile(state_path, on_bad_state, self.get_logger()) if state_path else None
         try:
-            mapper = OnlineMapper(params.mapper_config(settings))
-        except ValueError as error:
+            config = params.mapper_config(settings)
+            mapper = self.state.load(config) if self.state else OnlineMapper(config)
+        except (ValueError, StateError) as error:
             raise StartupError(str(error)) from None
         self.pipeline = pipeline_from_params(mapper, settings)
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
         self._published_revision: int | None = None
-        self._reported = (0, 0)  # (rejections, internal errors) at the last diagnostics
+        self._reported = (0, 0, 0)  # rejections, internal errors, state save failures: last diagnostics
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -160,6 +171,8 @@ class MrfMapperNode(Node):
         self._publish_timer = self.create_timer(float(settings["publish_period"]), self._on_publish_timer)
         self.create_timer(float(settings["diagnostics_period"]), self._on_diagnostics_timer)
         self.create_timer(POLL_PERIOD, self._on_poll_timer)
+        if self.state and float(settings["autosave_period"]) > 0.0:
+            self.create_timer(float(settings["autosave_period"]), self._on_autosave_timer)
         self.get_logger().info(
             f"mapping '{settings['pose_type']}' poses in '{settings['map_frame']}' at "
             f"{mapper.resolution} m per cell, kernel {settings['kernel_mode']}"
@@ -234,14 +247,19 @@ class MrfMapperNode(Node):
         internal = sum(self.internal_errors.values())
         internal += stats.scans_rejected[INTERNAL_ERROR] + stats.poses_rejected[INTERNAL_ERROR]
         rejections = scans_rejected + poses_rejected - stats.scans_rejected[PAUSED] - internal
+        failures = self.state.failures if self.state else 0
         new_rejections, new_internal = rejections - self._reported[0], internal - self._reported[1]
-        self._reported = (rejections, internal)
+        new_failures = failures - self._reported[2]
+        self._reported = (rejections, internal, failures)
         level, message = DiagnosticStatus.OK, "paused" if self.pipeline.paused else "mapping"
         if new_internal:
             level, message = DiagnosticStatus.ERROR, f"{message}; {new_internal} internal errors"
+        elif new_failures:
+            level, message = DiagnosticStatus.ERROR, f"{message}; the state file could not be saved"
         elif new_rejections:
             level, message = DiagnosticStatus.WARN, f"{message}; {new_rejections} inputs rejected"
         values = pipeline_values(self.pipeline, self.internal_errors)
+        values |= self.state.values() if self.state else {}
         status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
         stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(diagnostic_array(stamp, status_name, node_name, level, message, values))
@@ -251,6 +269,11 @@ class MrfMapperNode(Node):
         return self._answer("save_map", self.save_maps, response)
 
     def save_maps(self) -> tuple[bool, str]:
+        """Write both maps into map_save_dir and, with state_path, the state; (success, message)."""
+        results = [self.write_map_files(), *([self.state.save(self.mapper)] if self.state else [])]
+        return all(saved for saved, _ in results), "; ".join(message for _, message in results)
+
+    def write_map_files(self) -> tuple[bool, str]:
         """Write both maps into map_save_dir; (success, message)."""
         rows, cols = self.mapper.shape
         if rows * cols == 0:
@@ -265,6 +288,10 @@ class MrfMapperNode(Node):
         message = "saved " + " and ".join(str(path) for path in paths)
         self.get_logger().info(message)
         return True, message
+
+    def _on_autosave_timer(self) -> None:
+        if self.state:
+            self._guarded("autosave", lambda: self.state.save_if_changed(self.mapper, quiet=True))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         return self._answer("reset", self.reset_maps, response)
@@ -303,7 +330,7 @@ class MrfMapperNode(Node):
         (OnlineMapper.set_filter changes nothing if it raises). The rest is applied post-set."""
         changes = our_values(parameters)
         for name, value in changes.items():
-            error = SPECS[name].check(value)
+            error = SPECS[name].check(value) or path_error(name, value, live=True)
             if error:
                 return SetParametersResult(successful=False, reason=error)
         candidate = {**self._settings, **changes}
@@ -338,10 +365,13 @@ class MrfMapperNode(Node):
 
     # -- helpers --------------------------------------------------------------------
     def finish(self) -> None:
-        """At shutdown: resolve waiting scans and, with save_on_shutdown, save both maps."""
+        """At shutdown: resolve waiting scans, save the state (if changed) and, with
+        save_on_shutdown, both maps."""
         self._guarded("shutdown", self.pipeline.flush)
+        if self.state:
+            self._guarded("shutdown", lambda: self.state.save_if_changed(self.mapper))
         if self._settings["save_on_shutdown"]:
-            self._guarded("shutdown", self.save_maps)
+            self._guarded("shutdown", self.write_map_files)
 
     def _now(self) -> float:
         """The node clock in seconds (sim time with use_sim_time)."""

@@ -13,12 +13,15 @@ from typing import Any
 import yaml
 
 from .conversions import OUTPUT_MODES
+from .filter_modes import FILTER_MODES
 from .mapper import FilterConfig, MapperConfig, OutputConfig
 from .messages import POSE_TYPES
 from .scan import Pose2D
 from .sensor_model import SensorModel
 
 NODE_NAME = "mrf_mapper"
+BAD_STATE = ("refuse", "start_fresh")
+"""on_bad_state: exit 2 at start, or keep the unusable state file aside and start an empty map."""
 Value = bool | int | float | str
 
 
@@ -38,8 +41,8 @@ class ParamSpec:
     def check(self, value: Any) -> str | None:
         """An error message if ``value`` is not allowed, else None."""
         kind = type(self.default)
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
+        if kind is float and type(value) is int:  # rclpy refuses an INTEGER for a DOUBLE too
+            return f"{self.name} must be a float (write {value}.0), got {value!r}"
         if type(value) is not kind:
             return f"{self.name} must be a {kind.__name__}, got {value!r}"
         if kind in (int, float):
@@ -62,7 +65,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("pose_type", POSE_TYPES[0], "Message type on the pose topic.", True, choices=POSE_TYPES),
     ParamSpec("laser_x", 0.0, "Laser position on the robot base, forward (m)."),
     ParamSpec("laser_y", 0.0, "Laser position on the robot base, left (m)."),
-    ParamSpec("laser_yaw", 0.0, "Laser heading on the robot base (rad).", low=-math.pi, high=math.pi),
+    ParamSpec("laser_yaw", 0.0, "Laser heading on the robot base (rad).", low=-2 * math.pi, high=2 * math.pi),
     # Time synchronisation.
     ParamSpec("pose_tolerance", 0.1, "Largest scan-to-pose stamp gap accepted (s).", low=0.0, high=10.0),
     ParamSpec("max_scan_wait", 0.5, "How long a scan may wait for a newer pose (s).", low=0.0, high=10.0),
@@ -84,6 +87,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("kernel_size", 3, "n_v of the paper kernel (odd).", low=3, high=31, odd=True),
     ParamSpec("sigma2", 0.25, "sigma^2 of the MRF likelihood (larger = smoother).", low=1e-4, high=100.0),
     ParamSpec("exact_eps", 1e-3, "Mass the exact kernel may drop at its window edge.", low=1e-8, high=0.5),
+    ParamSpec("filter_mode", "linear", "map: linear (paper) or gated (keeps walls).", choices=FILTER_MODES),
     # Output.
     ParamSpec("output_mode", "trinary", "OccupancyGrid values: trinary or scale.", choices=OUTPUT_MODES),
     ParamSpec("occupied_thresh", 0.65, "Probability above which a cell is occupied.", low=0.001, high=0.999),
@@ -93,10 +97,17 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     # Files.
     ParamSpec("map_save_dir", "mrf_maps", "Folder ~/save_map writes into (nothing is written outside it)."),
     ParamSpec("save_on_shutdown", False, "Save both maps on SIGINT / SIGTERM."),
+    ParamSpec("state_path", "", "Mapper state file, loaded at start and saved atomically; '' = off.", True),
+    ParamSpec(
+        "autosave_period", 0.0, "Seconds between saves of a changed state (0 = off).", True, 0.0, 86400.0
+    ),
+    ParamSpec(
+        "on_bad_state", "refuse", "Unusable state file: refuse, or start_fresh.", True, choices=BAD_STATE
+    ),
 )
 
 SPECS = {spec.name: spec for spec in PARAMETERS}
-FILTER_PARAMETERS = frozenset({"kernel_mode", "kernel_size", "sigma2", "exact_eps"})
+FILTER_PARAMETERS = frozenset({"kernel_mode", "kernel_size", "sigma2", "exact_eps", "filter_mode"})
 OUTPUT_PARAMETERS = frozenset({"output_mode", "occupied_thresh", "free_thresh"})
 
 
@@ -120,7 +131,10 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, 
     for key in ("/**", node_name, f"/{node_name}"):
         section = document.get(key)
         if isinstance(section, dict):
-            values.update(_checked(section.get("ros__parameters") or {}, path))
+            parameters = section.get("ros__parameters") or {}
+            if not isinstance(parameters, dict):
+                raise ParamsError(f"{path}: {key}: ros__parameters must be a mapping of names to values")
+            values.update(_checked(parameters, path))
     return values
 
 
@@ -133,7 +147,7 @@ def _checked(section: dict[str, Any], path: str | Path) -> dict[str, Value]:
         error = spec.check(value)
         if error:
             raise ParamsError(f"{path}: {error}")
-        checked[name] = float(value) if isinstance(spec.default, float) else value
+        checked[name] = value
     return checked
 
 
@@ -143,6 +157,7 @@ def filter_config(values: dict[str, Value]) -> FilterConfig:
         size=int(values["kernel_size"]),
         sigma2=float(values["sigma2"]),
         exact_eps=float(values["exact_eps"]),
+        filter_mode=str(values["filter_mode"]),
     )
 
 

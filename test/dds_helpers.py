@@ -45,6 +45,7 @@ from std_msgs.msg import Header
 
 from mrf_occupancy_ros import params
 from mrf_occupancy_ros.mapper import OnlineMapper
+from mrf_occupancy_ros.messages import stamp_seconds
 from mrf_occupancy_ros.node import POSE_MESSAGES, MrfMapperNode
 from mrf_occupancy_ros.pipeline import ScanPipeline
 from mrf_occupancy_ros.pose_sync import ScanSynchronizer, interpolate
@@ -326,12 +327,13 @@ def settings(**overrides: Any) -> dict[str, Any]:
 
 
 def core_pipeline(values: dict[str, Any], pose_msgs: list[Any], scan_msgs: list[Any]) -> ScanPipeline:
-    """The core's result on the same messages: every pose first, then the scans in order."""
+    """The core's result on the same messages: every pose first, then the scans in order
+    (the clock reads each pose's stamp when it arrives)."""
     mapper = OnlineMapper(params.mapper_config(values))
     sync = ScanSynchronizer(values["pose_tolerance"], values["max_scan_wait"], values["max_waiting_scans"])
     pipeline = ScanPipeline(mapper, sync, params.laser_offset(values), values["map_frame"])
     for msg in pose_msgs:
-        pipeline.add_pose_msg(msg, 0.0)
+        pipeline.add_pose_msg(msg, stamp_seconds(msg.header.stamp))
     for msg in scan_msgs:
         pipeline.add_scan_msg(msg, 0.0)
     return pipeline

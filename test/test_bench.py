@@ -53,7 +53,8 @@ def test_real_logs_are_replayed(tmp_path):
     folder = tmp_path / "tiny"
     folder.mkdir()
     beams = " ".join(["2.0"] * 181)
-    lines = [f"FLASER 181 {beams} {0.1 * k} 0.0 0.0 {0.1 * k} 0.0 0.0 {k}.0 host {k}.0" for k in range(5)]
+    odometry = [f"{0.1 * k} 0.0 0.0 {0.1 * k} 0.0 0.0" for k in range(5)]  # stamps from 1 s: 0 is malformed
+    lines = [f"FLASER 181 {beams} {odom} {k + 1}.0 host {k + 1}.0" for k, odom in enumerate(odometry)]
     (folder / "tiny.log.gz").write_bytes(gzip.compress("\n".join(lines).encode()))
     result = bench_core.real_logs(tmp_path, use_compiled=True, log=print)
     assert set(result) == {"tiny"}

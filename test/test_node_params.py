@@ -62,6 +62,7 @@ CUSTOM = {
     "kernel_size": 5,
     "sigma2": 0.5,
     "exact_eps": 0.01,
+    "filter_mode": "gated",
     "output_mode": "scale",
     "occupied_thresh": 0.7,
     "free_thresh": 0.2,
@@ -69,6 +70,9 @@ CUSTOM = {
     "diagnostics_period": 0.5,
     "map_save_dir": "somewhere/else",
     "save_on_shutdown": True,
+    "state_path": "somewhere/else/state.mrf",  # not there: the node starts an empty map, writes nothing
+    "autosave_period": 3600.0,
+    "on_bad_state": "start_fresh",
 }
 """A value other than the default for every parameter."""
 

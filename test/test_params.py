@@ -52,7 +52,7 @@ def test_zero_no_return_range_and_max_range_mean_unbounded():
 
 
 def test_check_messages():
-    assert SPECS["sigma2"].check(1) is None  # an int is fine for a float parameter
+    assert "write 1.0" in SPECS["sigma2"].check(1)  # as rclpy: an INTEGER is not a DOUBLE
     assert SPECS["sigma2"].check("0.25").endswith("must be a float, got '0.25'")
     assert "must be a int" in SPECS["kernel_size"].check(3.0)
     assert "must be a int" in SPECS["kernel_size"].check(True)  # bool is not an int here
@@ -77,7 +77,7 @@ def test_load_params_file_with_a_node_section(tmp_path):
   ros__parameters:
     resolution: 0.1
     kernel_size: 5
-    sigma2: 1          # an int for a float parameter
+    sigma2: 1.0
     output_mode: scale
     clear_on_no_return: true
     use_sim_time: true # not ours: ignored
@@ -139,7 +139,7 @@ def test_empty_or_unrelated_params_files_give_the_defaults(tmp_path):
         ("kernel_mode: median", "kernel_mode must be one of"),
         ("pose_type: geometry_msgs/msg/Pose", "pose_type must be one of"),
         ("clamp_max: -1.0", "clamp_max must be >= 1e-06"),
-        ("laser_yaw: 4.0", "laser_yaw must be <= 3.14159"),
+        ("laser_yaw: 7.0", "laser_yaw must be <= 6.28318"),
     ],
 )
 def test_bad_values_raise_params_error(tmp_path, line, message):
