@@ -12,7 +12,7 @@ TOOLS := pytest hypothesis ruff colcon-core colcon-ros colcon-python-setup-py
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean figures real-data bench soak
+.PHONY: run test lint setup clean figures real-data bench soak fuzz filtering
 
 setup: $(STAMP)
 
@@ -38,12 +38,20 @@ figures: $(STAMP)
 real-data: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.real_data
 
+# docs/filtering.md's results: raw, paper, exact and gated maps on the bags and the real logs.
+filtering: $(STAMP)
+	$(BIN)/python -m mrf_occupancy_ros.filter_study
+
 bench: $(STAMP)
 	$(BIN)/mrf_bench --out docs/performance
 
 # The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.
 soak: $(STAMP)
 	$(BIN)/python -m pytest -m soak -s test/test_soak.py
+
+# The fuzz tests with 20 times the streams of `make test` (fresh random ones): >= 10,000 messages to the node.
+fuzz: $(STAMP)
+	MRF_FUZZ_SCALE=20 $(BIN)/python -m pytest -s test/test_fuzz_core.py test/test_fuzz_node.py
 
 clean:
 	rm -rf $(VENV) build install log mrf_output .pytest_cache

@@ -2,7 +2,8 @@
 # CARMEN logs of ../shared/datasets (see README, "Real laser logs"): the share of scan end
 # points that land on cells the map calls occupied rises from 0.32-0.57 with the paper's
 # p = 0.9 / 0.1 to 0.71-0.87 with p_hit 0.7 / p_miss 0.45, because weak free evidence no
-# longer erodes walls that grazing beams cross. Only what differs from the defaults.
+# longer erodes walls that grazing beams cross. p_hit, p_miss and max_range differ from the
+# defaults; the rest are the defaults, written out because the results depend on them.
 #   mrf_replay BAG --params config/real_lidar.yaml
 mrf_mapper:
   ros__parameters:

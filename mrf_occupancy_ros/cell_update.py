@@ -98,14 +98,14 @@ def apply_cells(
     box, kernel = cells.box, rule.kernel
     trinary = rule.output_mode == "trinary"
     clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
-    occupied_above, confident_above = gate_thresholds(rule.occupied_thresh, rule.l_occ)
+    occupied_above, confident_above, kept_floor = gate_thresholds(rule.occupied_thresh, rule.l_occ)
     compiled.apply_cells(
         cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
         grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
         *(_flat(layers[name]) for name in FLAT_LAYERS),
         kernel, rule.filter_enabled, rule.clamp is not None, np.float32(clamp_min), np.float32(clamp_max),
         trinary, occupied_above, np.float32(log_odds(rule.free_thresh)),
-        rule.filter_mode == "gated", confident_above,
+        rule.filter_mode == "gated", confident_above, kept_floor,
     )  # fmt: skip
     if not trinary:
         flat = grid_index(cells, grid_box)

@@ -10,7 +10,7 @@
   neighbourhood. Every float operation is the one cell_update.apply_cells_numpy does, in
   the same order per cell (L in float32; v_n (*) D summed in float64, taps in C order,
   then added to F once in float32). With ``gated`` the filtered values show the gated
-  map of filter_modes (max(F, L) at kept cells, float32 comparisons) instead of F.
+  map of filter_modes (max(F, t+) at kept cells, float32 comparisons) instead of F.
 - ``dilated_cells``: the scan's cells grown by the kernel radius, each once.
 
 Cells are tracked in bitmaps over the scan box (one bit per cell), so nothing is allocated
@@ -139,7 +139,7 @@ def apply_cells(
     filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
     kernel: np.ndarray, filter_enabled: bool, clamp: bool, clamp_min: np.float32, clamp_max: np.float32,
     trinary: bool, occupied_above: np.float32, free_below: np.float32,
-    gated: bool, confident_above: np.float32,
+    gated: bool, confident_above: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
     v_n (*) D to F (see the module docstring); with ``trinary`` also write the value layers
@@ -166,16 +166,16 @@ def apply_cells(
         _filter_cells(
             index, applied, starts, box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width,
             filtered, filtered_known, filtered_values, kernel, trinary, occupied_above, free_below,
-            raw, observed, gated, confident_above,
+            raw, observed, gated, confident_above, kept_floor,
         )  # fmt: skip
 
 
 @_jit
 def _gated(
     raw: np.ndarray, observed: np.ndarray, filtered: np.ndarray, cell: int, grid_width: int,
-    occupied_above: np.float32, confident_above: np.float32,
+    occupied_above: np.float32, confident_above: np.float32, kept_floor: np.float32,
 ) -> np.float32:  # fmt: skip
-    """filter_modes.published_at of one cell, mode gated: max(F, L) if the cell is kept."""
+    """filter_modes.published_at of one cell, mode gated: max(F, t+) if the cell is kept."""
     value, centre = filtered[cell], raw[cell]
     if not (observed[cell] and centre > occupied_above):
         return value
@@ -185,7 +185,7 @@ def _gated(
             neighbour = cell + dy * grid_width + dx
             if neighbour != cell and observed[neighbour] and raw[neighbour] > occupied_above:
                 kept = True
-    return max(value, centre) if kept else value
+    return max(value, kept_floor) if kept else value
 
 
 @_jit
@@ -253,7 +253,7 @@ def _filter_cells(
     height: int, grid_x0: int, grid_y0: int, grid_width: int,
     filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
     kernel: np.ndarray, trinary: bool, occupied_above: np.float32, free_below: np.float32,
-    raw: np.ndarray, observed: np.ndarray, gated: bool, confident_above: np.float32,
+    raw: np.ndarray, observed: np.ndarray, gated: bool, confident_above: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """F += v_n (*) D over the cells within the kernel radius of a scan cell, row by row.
 
@@ -314,7 +314,9 @@ def _filter_cells(
             if trinary and gated:
                 for t in range(start, stop):
                     cell = t + shift
-                    value = _gated(raw, observed, filtered, cell, grid_width, occupied_above, confident_above)
+                    value = _gated(
+                        raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor
+                    )
                     filtered_values[cell] = _trinary(value, occupied_above, free_below)
             elif trinary:
                 for t in range(start, stop):
@@ -351,6 +353,6 @@ def warm_up() -> None:
     apply_cells(
         index, delta, 0, 0, 3, 2, -1, -1, 5,
         layer32, flags, values, layer32.copy(), flags.copy(), values.copy(),
-        kernel, True, False, -one, one, True, one, -one, True, one,
+        kernel, True, False, -one, one, True, one, -one, True, one, one,
     )  # fmt: skip
     dilated_cells(index, 3, 2, 1)

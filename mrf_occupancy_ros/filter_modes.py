@@ -1,8 +1,9 @@
 """Filter modes: which log-odds the published (``map``) layer shows, from L, F and observed.
 
 - ``linear`` (the paper): G = F = v_n (*) L (eq. 17, updated per scan by eq. 19).
-- ``gated``: the linear filter, except that it never lowers a *kept* cell below its raw
-  evidence: G_i = max(F_i, L_i) for i in K, G_i = F_i elsewhere, with
+- ``gated``: the linear filter, except that a *kept* cell stays occupied: G_i = max(F_i, t+)
+  for i in K, G_i = F_i elsewhere, where t+ is the least float32 log-odds above t_occ (the
+  smallest change to F that keeps the cell's raw classification), with
 
       K = { i : i observed, L_i > t_occ, and (L_i > (1 + CONFIDENCE_MARGIN) l_occ, or some
                 8-neighbour j is observed with L_j > t_occ) }
@@ -12,8 +13,11 @@
   two scans (confident), and a raw-occupied neighbour means the hit is part of a
   structure (supported). An isolated cell the raw map holds as occupied on the strength
   of one hit is what the paper's filter is for, and it gets F there; a wall, even one
-  cell thick, keeps its raw occupancy. The margin keeps a net single hit (two hits and a
-  miss at p = 0.9 / 0.1) from passing as confident by rounding.
+  cell thick, stays occupied. Kept cells get the threshold, not L: where F already says
+  occupied it is kept as it is, and elsewhere the probability is the least that a planner
+  reads as occupied, which (docs/filtering.md) scores better against ground truth than L
+  because some kept cells are noise next to walls. The margin keeps a net single hit (two
+  hits and a miss at p = 0.9 / 0.1) from passing as confident by rounding.
 
 G is a function of the accumulated layers alone (no extra layer, no history), so a batch
 recomputation equals the online result, and G_i depends on cells within 1 of i: after a
@@ -47,9 +51,11 @@ def value_radius(mode: str, kernel_radius: int) -> int:
     return max(kernel_radius, 1) if mode == "gated" else kernel_radius
 
 
-def gate_thresholds(occupied_thresh: float, l_occ: float) -> tuple[np.float32, np.float32]:
-    """(t_occ, confident log-odds) as the float32 values both engines compare L with."""
-    return np.float32(log_odds(occupied_thresh)), np.float32((1.0 + CONFIDENCE_MARGIN) * l_occ)
+def gate_thresholds(occupied_thresh: float, l_occ: float) -> tuple[np.float32, np.float32, np.float32]:
+    """(t_occ, confident log-odds, kept floor t+) as the float32 values both engines use."""
+    occupied_above = np.float32(log_odds(occupied_thresh))
+    kept_floor = np.nextafter(occupied_above, np.float32(np.inf))
+    return occupied_above, np.float32((1.0 + CONFIDENCE_MARGIN) * l_occ), kept_floor
 
 
 def published_log_odds(
@@ -59,6 +65,7 @@ def published_log_odds(
     observed: np.ndarray,
     occupied_above: np.float32,
     confident_above: np.float32,
+    kept_floor: np.float32,
     min_support: int = 1,
 ) -> np.ndarray:
     """G over whole (rows, cols) layers; cells beyond the arrays count as unobserved.
@@ -72,7 +79,7 @@ def published_log_odds(
     occupied = observed & (raw > occupied_above)
     support = scipy.ndimage.correlate(occupied.view(np.uint8), NEIGHBOURS, mode="constant", cval=0)
     kept = occupied & ((raw > confident_above) | (support >= min_support))
-    return np.where(kept, np.maximum(filtered, raw), filtered)
+    return np.where(kept, np.maximum(filtered, kept_floor), filtered)
 
 
 def published_at(
@@ -84,6 +91,7 @@ def published_at(
     width: int,
     occupied_above: np.float32,
     confident_above: np.float32,
+    kept_floor: np.float32,
 ) -> np.ndarray:
     """G at flat indices ``cells`` of flat (row-major, ``width`` cells a row) layers.
 
@@ -103,5 +111,5 @@ def published_at(
                 neighbour = candidates + (dy * width + dx)
                 kept |= observed[neighbour] & (raw[neighbour] > occupied_above)
     chosen = occupied[kept]
-    value[chosen] = np.maximum(value[chosen], centre[chosen])
+    value[chosen] = np.maximum(value[chosen], kept_floor)
     return value

@@ -84,6 +84,13 @@ CONFIGS = {
     ),
     "paper7": MapperConfig(resolution=0.1, filter=FilterConfig(size=7, sigma2=1.0)),
     "raw_only": MapperConfig(resolution=0.1, filter_enabled=False),
+    "gated3": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")),
+    "gated5_scale_clamp": MapperConfig(
+        resolution=0.1,
+        filter=FilterConfig(size=5, filter_mode="gated"),
+        output=OutputConfig(mode="scale"),
+        clamp=True,
+    ),
 }
 
 

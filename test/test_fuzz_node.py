@@ -132,7 +132,7 @@ def fuzz(node: MrfMapperNode, harness: Harness, reference: ScanPipeline) -> None
 
     check()
     print(f"fuzzed the node with {runner.outcome}")
-    assert runner.outcome.messages >= MIN_MESSAGES * min(SCALE, 1.0)
+    assert runner.outcome.messages >= MIN_MESSAGES * SCALE  # make fuzz: 10,000
 
     # A full turn of 100,000 beams and one with two ranges too many.
     increment = float(np.float32(2.0 * math.pi / 100_000))

@@ -1,0 +1,170 @@
+"""The gated filter mode (filter_modes): what it keeps, that the online map equals the
+batch one, that both engines agree, and that a live switch of mode changes only the values."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_compiled import hokuyo_like
+
+from mrf_occupancy_ros.conversions import log_odds, occupancy_values
+from mrf_occupancy_ros.filter_modes import gate_thresholds, published_log_odds, validate_filter_mode
+from mrf_occupancy_ros.filter_study import (
+    BEGIN,
+    END,
+    GATED,
+    HEADLINE,
+    PAPER,
+    simulated_world,
+    targets,
+    write_results,
+)
+from mrf_occupancy_ros.filtering import filter_map
+from mrf_occupancy_ros.kernel import mrf_kernel
+from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+
+T_OCC, CONFIDENT, FLOOR = gate_thresholds(0.65, log_odds(0.9))
+L_HIT, L_MISS = np.float32(log_odds(0.9)), np.float32(log_odds(0.1))
+
+
+def layers(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(L, F, observed) of a raw map observed everywhere, F the paper's filter of it."""
+    raw = raw.astype(np.float32)
+    return raw, filter_map(raw, mrf_kernel()), np.ones(raw.shape, dtype=bool)
+
+
+def test_the_gate_removes_a_lone_hit_and_keeps_a_thin_wall_and_a_confident_cell():
+    raw = np.full((9, 12), 2 * L_MISS, dtype=np.float32)  # free space seen twice
+    raw[4, 2] = 2 * L_HIT  # a lone cell hit in two scans: confident
+    raw[1, 9] = L_HIT  # a lone single hit: noise
+    raw[2:8, 6] = L_HIT  # a wall one cell thick, each cell hit once
+    raw, filtered, observed = layers(raw)
+    linear = published_log_odds("linear", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    assert np.array_equal(linear, filtered)
+    assert (filtered[2:8, 6] < T_OCC).all()  # the paper's filter erodes the whole wall
+    assert (gated[2:8, 6] == FLOOR).all() and FLOOR > T_OCC  # the gate keeps it, just occupied
+    assert filtered[1, 9] < T_OCC and gated[1, 9] == filtered[1, 9]  # the lone hit stays filtered away
+    assert gated[4, 2] == max(filtered[4, 2], FLOOR)
+    changed = gated != filtered
+    assert changed.sum() == 7  # the six wall cells and the confident cell, nothing else
+    values = occupancy_values(gated, observed)
+    assert (values[2:8, 6] == 100).all() and values[4, 2] == 100 and values[1, 9] == 0
+
+
+def test_a_net_single_hit_is_not_confident():
+    raw = np.full((5, 5), L_MISS, dtype=np.float32)
+    raw[2, 2] = L_HIT + L_HIT + L_MISS  # two hits and a miss: 2.197, just l_occ by rounding
+    raw, filtered, observed = layers(raw)
+    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    assert raw[2, 2] > T_OCC and gated[2, 2] == filtered[2, 2] < T_OCC
+
+
+def test_where_f_already_says_occupied_the_gate_changes_nothing():
+    raw = np.full((7, 7), 5 * L_HIT, dtype=np.float32)  # a block hit five times
+    raw, filtered, observed = layers(raw)
+    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    assert (filtered[1:-1, 1:-1] > FLOOR).all() and np.array_equal(gated[1:-1, 1:-1], filtered[1:-1, 1:-1])
+
+
+def test_unknown_filter_modes_are_refused():
+    with pytest.raises(ValueError, match="filter mode must be one of"):
+        validate_filter_mode("median")
+    with pytest.raises(ValueError, match="filter mode must be one of"):
+        FilterConfig(filter_mode="robust")
+
+
+CONFIGS = {
+    "gated_trinary": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")),
+    "gated_scale": MapperConfig(
+        resolution=0.1, filter=FilterConfig(filter_mode="gated"), output=OutputConfig(mode="scale")
+    ),
+    "gated_exact_dense": MapperConfig(
+        resolution=0.1, filter=FilterConfig("exact", sigma2=1.0, filter_mode="gated")
+    ),
+    # A 1 x 1 kernel (r = 0): the gate still looks 1 cell out, so the mapper keeps that margin.
+    "gated_point_kernel": MapperConfig(
+        resolution=0.1, filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated")
+    ),
+}
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("use_compiled", [True, False])
+def test_the_online_map_is_the_gate_of_the_online_layers(name: str, use_compiled: bool):
+    """Per scan, only cells near the scan are refreshed; the result is G of the whole map."""
+    config = CONFIGS[name]
+    mapper = OnlineMapper(config)
+    mapper.use_compiled = use_compiled and mapper.use_compiled
+    assert name != "gated_point_kernel" or mapper.kernel.shape == (1, 1)
+    for scan, pose in hokuyo_like(3, 40, False):
+        mapper.insert_scan(scan, pose)
+    out = config.output
+    thresholds = gate_thresholds(out.occupied_thresh, config.sensor.l_occ)
+    shown = published_log_odds("gated", mapper.raw, mapper.filtered, mapper.observed, *thresholds)
+    expected = occupancy_values(shown, mapper.filtered_known, out.mode, out.occupied_thresh, out.free_thresh)
+    assert np.array_equal(mapper.filtered_values, expected)
+    assert np.array_equal(mapper.published_log_odds(), shown)
+    linear = occupancy_values(mapper.filtered, mapper.filtered_known, out.mode, out.occupied_thresh)
+    changed = np.count_nonzero(mapper.filtered_values != linear)
+    assert changed > 100 if mapper.radius else changed == 0  # a 1 x 1 kernel erodes nothing to keep
+
+
+def test_switching_the_mode_live_keeps_f_and_changes_only_the_values():
+    config = MapperConfig(resolution=0.1)
+    mapper, gated_throughout = (
+        OnlineMapper(config),
+        OnlineMapper(replace(config, filter=FilterConfig(filter_mode="gated"))),
+    )
+    for scan, pose in hokuyo_like(4, 30, False):
+        mapper.insert_scan(scan, pose)
+        gated_throughout.insert_scan(scan, pose)
+    filtered, linear_values = mapper.filtered.copy(), mapper.filtered_values.copy()
+    mapper.set_filter(FilterConfig(filter_mode="gated"))
+    assert mapper.filtered.tobytes() == filtered.tobytes()  # same kernel: F is not recomputed
+    assert mapper.filtered_values.tobytes() == gated_throughout.filtered_values.tobytes()
+    mapper.set_filter(FilterConfig())
+    assert mapper.filtered_values.tobytes() == linear_values.tobytes()
+
+
+def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
+    def world(wall: float, speckle: float, brier: float, ms: float) -> dict:
+        m = {"speckle_rate": speckle, "false_occupied_rate": 0.0, "free_recall": 0.9, "wall_recall": wall,
+             "wall_recall_1cell": wall, "brier": brier, "scan_ms": ms, "batch_disagreements": 0}  # fmt: skip
+        return m
+
+    worlds = {
+        "w": {
+            "raw": world(0.5, 0.01, 0.2, 0.0),
+            "online": {PAPER.label: world(0.1, 0.0, 0.1, 1.0), GATED.label: world(0.6, 0.0, 0.12, 1.5)},
+            "sweep": {},
+        }
+    }
+    met = {what: ok for _, what, *_, ok in targets(worlds, {})}
+    assert met == {
+        "wall recall ≥ raw": True,
+        "speckle ≤ 1.5 × paper": True,
+        "Brier ≤ paper": False,
+        "per-scan cost ≤ 2 × paper": True,
+    }
+    document = tmp_path / "filtering.md"
+    document.write_text(f"# Title\n\n{BEGIN}\nold\n{END}\nafter\n")
+    write_results(document, "new\n")
+    assert document.read_text() == f"# Title\n\n{BEGIN}\nnew\n{END}\nafter\n"
+
+
+def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor():
+    """The headline maps, mapped online with the mode as a parameter, score as the batch
+    rows of the same variants (they differ by the float rounding of F only), and the gated
+    mode keeps at least the raw map's walls while the paper's filter loses most."""
+    world = simulated_world("corridor", repeats=1)
+    for variant in HEADLINE:
+        online, batch = world["online"][variant.label], world["sweep"][variant.label]
+        assert online["batch_disagreements"] <= 2, variant.label
+        for key in ("speckle_rate", "false_occupied_rate", "free_recall", "wall_recall", "brier"):
+            assert online[key] == pytest.approx(batch[key], abs=0.005), (variant.label, key)
+    raw, paper, gated = world["raw"], world["online"][PAPER.label], world["online"][GATED.label]
+    assert paper["wall_recall"] < 0.5 * raw["wall_recall"] <= gated["wall_recall"]
+    assert gated["brier"] < raw["brier"] and gated["scan_ms"] > 0.0
