@@ -10,6 +10,7 @@ thresholds; between them, scale maps get round(100 (p - free) / (occupied - free
 from __future__ import annotations
 
 import struct
+import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,6 +121,45 @@ def write_map(
     }
     yaml_path.write_text(yaml.safe_dump(metadata, sort_keys=False, default_flow_style=None))
     return yaml_path
+
+
+def write_map_pair(
+    directory: str | Path,
+    raw_values: np.ndarray,
+    filtered_values: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.25,
+    *,
+    raw_stem: str,
+    filtered_stem: str,
+) -> list[Path]:
+    """Write the raw and the filtered map as trinary ``<stem>.pgm`` + ``<stem>.yaml`` into
+    ``directory`` (created if needed); returns the files written, raw first, image before YAML.
+
+    Trinary whatever the maps' output mode: map_server keeps unknown cells unknown only in
+    trinary PGMs. All four files are written in a fresh folder inside ``directory``, then
+    renamed into place, image first: an existing entry (even a symlink pointing elsewhere)
+    is replaced, never written through, a failed write replaces nothing, and a YAML never
+    names a missing image.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".saving-", dir=directory) as staging:
+        staged: list[Path] = []
+        for stem, values in ((raw_stem, raw_values), (filtered_stem, filtered_values)):
+            yaml_path = write_map(
+                Path(staging) / f"{stem}.yaml",
+                values,
+                resolution,
+                origin,
+                "trinary",
+                occupied_thresh,
+                free_thresh,
+            )
+            staged += [yaml_path.with_suffix(".pgm"), yaml_path]
+        return [path.replace(directory / path.name) for path in staged]
 
 
 def read_map(yaml_path: str | Path) -> MapFile:

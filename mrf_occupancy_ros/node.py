@@ -7,7 +7,7 @@ parameters and a throttled warning per rejection reason. Poses are the robot bas
 ``map_frame``; the laser's mounting on the base is laser_x / laser_y / laser_yaw (no tf2).
 
 Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; depth 50) and
-``pose`` (type per ``pose_type``; reliable, depth 100). Publishes ``map`` (filtered), ``map_raw``
+``pose`` (type per ``pose_type``; best effort too, depth 100). Publishes ``map`` (filtered), ``map_raw``
 and ``map_metadata`` (reliable, transient_local, depth 1) every ``publish_period`` seconds
 when the map changed, and ``/diagnostics``. Services ``~/save_map``, ``~/reset``, ``~/pause``.
 With ``state_path`` set, the map continues from the state file at start and is saved to it
@@ -16,10 +16,9 @@ on ``~/save_map``, every ``autosave_period`` seconds and at shutdown (node_state
 
 from __future__ import annotations
 
-import os
+import re
 import signal
 import sys
-import tempfile
 import threading
 import traceback
 from collections import Counter
@@ -34,7 +33,9 @@ from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
@@ -45,7 +46,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from . import params
 from .grid import MapCapacityError
-from .map_io import write_map
+from .map_io import write_map_pair
 from .mapper import OnlineMapper
 from .node_state import StateFile, path_error
 from .params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
@@ -73,7 +74,10 @@ SCAN_QOS = QoSProfile(
 )
 """Sensor-data QoS (best effort: any publisher matches) with a deeper queue than its 5, so
 a slow integration (the map growing) drops no scans of a 40 Hz laser."""
-POSE_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+POSE_QOS = QoSProfile(
+    depth=100, reliability=QoSReliabilityPolicy.BEST_EFFORT, durability=QoSDurabilityPolicy.VOLATILE
+)
+"""Best effort, like the scans, so reliable and best-effort pose publishers both match."""
 POLL_PERIOD = 0.05
 """Seconds between checks for scans whose wait for a pose has ended."""
 STOP_CHECK_PERIOD = 0.1
@@ -81,40 +85,17 @@ STOP_CHECK_PERIOD = 0.1
 WARN_THROTTLE = 2.0
 """Seconds between repeated warnings of one rejection reason."""
 INTERNAL_ERROR = "internal_error"
-MAP_FILES = ("map", "map_raw")  # filtered, raw: <name>.yaml + <name>.pgm in map_save_dir
+RAW_MAP_STEM, FILTERED_MAP_STEM = "map_raw", "map"
+"""~/save_map writes <stem>.pgm + <stem>.yaml of both maps into map_save_dir."""
+RCL_LOGGER = "rcl"
+RCL_SOURCE_LOCATION = re.compile(r",? at \S+:\d+")
+"""The ``, at /path/file.c:123`` parts of an rcl error message."""
 Result = TypeVar("Result")
 ServiceResponse = TypeVar("ServiceResponse", Trigger.Response, SetBool.Response)
 
 
 class StartupError(Exception):
     """Parameters the node cannot start with."""
-
-
-def write_maps(directory: Path, mapper: OnlineMapper) -> list[Path]:
-    """Write map.{pgm,yaml} (filtered) and map_raw.{pgm,yaml} into ``directory``, creating
-    it if needed; returns the YAML paths.
-
-    Files are written in a fresh folder inside ``directory`` and renamed into place, so an
-    existing entry (even a symlink pointing elsewhere) is replaced, never written through.
-    """
-    directory.mkdir(parents=True, exist_ok=True)
-    output = mapper.config.output
-    with tempfile.TemporaryDirectory(prefix=".saving-", dir=directory) as staging:
-        staged: list[Path] = []
-        for name, values in zip(MAP_FILES, (mapper.filtered_values, mapper.raw_values), strict=True):
-            yaml_path = write_map(
-                Path(staging) / f"{name}.yaml",
-                values,
-                mapper.resolution,
-                mapper.origin,
-                "trinary",  # map_server keeps unknown cells unknown only in trinary PGMs
-                output.occupied_thresh,
-                output.free_thresh,
-            )
-            staged += [yaml_path.with_suffix(".pgm"), yaml_path]  # image first: a YAML never dangles
-        for path in staged:
-            os.replace(path, directory / path.name)
-    return [directory / f"{name}.yaml" for name in MAP_FILES]
 
 
 def our_values(parameters: list[Parameter]) -> dict[str, Value]:
@@ -152,6 +133,7 @@ class MrfMapperNode(Node):
         except (ValueError, StateError) as error:
             raise StartupError(str(error)) from None
         self.pipeline = pipeline_from_params(mapper, settings)
+        self.pipeline.on_internal_error = self._log_integration_error
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
         self._published_revision: int | None = None
@@ -279,13 +261,24 @@ class MrfMapperNode(Node):
         if rows * cols == 0:
             self.get_logger().warning("nothing to save: the map is empty")
             return False, "nothing to save: the map is empty"
-        directory = Path(str(self._settings["map_save_dir"]))
+        directory, mapper = Path(str(self._settings["map_save_dir"])), self.mapper
+        output = mapper.config.output
         try:
-            paths = write_maps(directory, self.mapper)
+            written = write_map_pair(
+                directory,
+                mapper.raw_values,
+                mapper.filtered_values,
+                mapper.resolution,
+                mapper.origin,
+                output.occupied_thresh,
+                output.free_thresh,
+                raw_stem=RAW_MAP_STEM,
+                filtered_stem=FILTERED_MAP_STEM,
+            )
         except OSError as error:
             self.get_logger().error(f"cannot save maps in '{directory}': {error}")
             return False, f"cannot save maps in '{directory}': {error}"
-        message = "saved " + " and ".join(str(path) for path in paths)
+        message = "saved " + " and ".join(str(path) for path in written if path.suffix == ".yaml")
         self.get_logger().info(message)
         return True, message
 
@@ -391,6 +384,13 @@ class MrfMapperNode(Node):
             f"internal error in {where}:\n{traceback.format_exc()}", throttle_duration_sec=WARN_THROTTLE
         )
 
+    def _log_integration_error(self, formatted_traceback: str) -> None:
+        """pipeline.on_internal_error: a scan whose integration raised (it is counted as
+        rejected: internal_error, and the other scans go on)."""
+        self._reason_logger("internal", "integration").error(
+            f"internal error integrating a scan:\n{formatted_traceback}", throttle_duration_sec=WARN_THROTTLE
+        )
+
     def _reason_logger(self, kind: str, reason: str) -> RcutilsLogger:
         """A child logger per (kind, reason), e.g. ``mrf_mapper.scan.wrong_frame``, so each
         reason is throttled on its own."""
@@ -400,8 +400,29 @@ class MrfMapperNode(Node):
         return self._loggers[key]
 
 
+def init_ros(args: list[str] | None) -> None:
+    """``rclpy.init`` without rcl's own log line about unusable arguments ("Failed to parse
+    global arguments"): the exception raised names the problem. A ``--log-level rcl:=...``
+    argument still sets rcl's level."""
+    level = get_logger_level(RCL_LOGGER)
+    set_logger_level(RCL_LOGGER, LoggingSeverity.FATAL)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        if get_logger_level(RCL_LOGGER) == LoggingSeverity.FATAL:  # not set by --log-level
+            set_logger_level(RCL_LOGGER, level)
+
+
+def startup_message(error: Exception) -> str:
+    """One line naming why the node cannot start (rcl's source locations left out)."""
+    if isinstance(error, _rclpy.UnknownROSArgsError):
+        return f"unknown ROS arguments: {error}"
+    return " ".join(RCL_SOURCE_LOCATION.sub("", str(error)).split()) or type(error).__name__
+
+
 def main(args: list[str] | None = None) -> None:
-    """``ros2 run mrf_occupancy_ros mrf_mapper``: exits 0 on SIGINT / SIGTERM, 2 on bad parameters.
+    """``ros2 run mrf_occupancy_ros mrf_mapper``: exits 0 on SIGINT / SIGTERM, 2 on unusable
+    arguments or parameters (a missing or malformed params file too), with one line on stderr.
 
     Our own signal handlers only ask the spin loop to stop, so the context is still valid
     while ``finish`` saves (its log lines reach /rosout); a second signal does not cut it short.
@@ -409,11 +430,11 @@ def main(args: list[str] | None = None) -> None:
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: stop.set())
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
+        init_ros(args)
         node = MrfMapperNode()
-    except (StartupError, ParameterException) as error:
-        print(f"mrf_mapper: {error}", file=sys.stderr)
+    except (StartupError, ParameterException, _rclpy.RCLError, _rclpy.UnknownROSArgsError) as error:
+        print(f"mrf_mapper: {startup_message(error)}", file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
     executor = SingleThreadedExecutor()

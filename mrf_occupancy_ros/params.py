@@ -37,6 +37,7 @@ class ParamSpec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     odd: bool = False
+    frame_id: bool = False  # a frame id: '' refused, also once blanks and a leading '/' are removed
 
     def check(self, value: Any) -> str | None:
         """An error message if ``value`` is not allowed, else None."""
@@ -56,12 +57,16 @@ class ParamSpec:
             return f"{self.name} must be odd, got {value}"
         if self.choices and value not in self.choices:
             return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+        if self.frame_id and not value.strip().lstrip("/"):  # messages.check_frame ignores a leading '/'
+            return f"{self.name} must be a non-empty frame id, got {value!r}"
         return None
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     # Frames and inputs.
-    ParamSpec("map_frame", "map", "Frame of the maps and of the incoming poses.", read_only=True),
+    ParamSpec(
+        "map_frame", "map", "Frame of the maps and of the incoming poses.", read_only=True, frame_id=True
+    ),
     ParamSpec("pose_type", POSE_TYPES[0], "Message type on the pose topic.", True, choices=POSE_TYPES),
     ParamSpec("laser_x", 0.0, "Laser position on the robot base, forward (m)."),
     ParamSpec("laser_y", 0.0, "Laser position on the robot base, left (m)."),

@@ -17,7 +17,7 @@ import numpy as np
 
 from .conversions import probability
 from .figures import write_side_by_side
-from .map_io import write_map
+from .map_io import write_map_pair
 from .metrics import ScanView, align, map_metrics, visibility
 from .params import Value
 from .worlds import World
@@ -60,17 +60,20 @@ def compute_metrics(maps: FinalMaps, truth: World, views: list[ScanView]) -> dic
 def write_map_files(out: Path, maps: FinalMaps, values: dict[str, Value]) -> list[Path]:
     """map_raw / map_filtered PGM + YAML (trinary, whatever output_mode: what map_server
     loads with unknown cells kept unknown) and maps.png; returns the files written."""
-    mode = str(values["output_mode"])
-    thresholds = {name: float(values[name]) for name in ("occupied_thresh", "free_thresh")}
-    written: list[Path] = []
-    for name, grid in (("map_raw", maps.raw_values), ("map_filtered", maps.filtered_values)):
-        yaml_path = write_map(
-            out / f"{name}.yaml", grid, maps.resolution, maps.origin, "trinary", **thresholds
-        )
-        written += [yaml_path.with_suffix(".pgm"), yaml_path]
+    written = write_map_pair(
+        out,
+        maps.raw_values,
+        maps.filtered_values,
+        maps.resolution,
+        maps.origin,
+        float(values["occupied_thresh"]),
+        float(values["free_thresh"]),
+        raw_stem="map_raw",
+        filtered_stem="map_filtered",
+    )
     figure = out / "maps.png"
     layers = [maps.raw_values, maps.filtered_values]
-    write_side_by_side(figure, layers, ["raw", "filtered"], maps.resolution, mode)
+    write_side_by_side(figure, layers, ["raw", "filtered"], maps.resolution, str(values["output_mode"]))
     return [*written, figure]
 
 

@@ -1,7 +1,7 @@
 """ROS messages built from core values: maps, map metadata, diagnostics, parameter descriptors.
 
 Map arrays are the core's int8 OccupancyGrid layers (row 0 = lowest y, row-major); they go
-into messages as ``array.array('b', ...)`` built from their bytes, never element by element.
+into messages as ``array.array('b')`` filled from their buffer in one copy, never element by element.
 Stamps are float seconds; positions are metres in the map frame.
 """
 
@@ -60,14 +60,17 @@ def occupancy_grid(header: Header, info: MapMetaData, values: np.ndarray) -> Occ
         raise ValueError(
             f"need int8 values of shape {(info.height, info.width)}, got {values.dtype} {values.shape}"
         )
+    data = array.array("b")
+    data.frombytes(memoryview(np.ascontiguousarray(values)))  # one copy
     grid = OccupancyGrid(header=header, info=info)
-    grid.data = array.array("b", values.tobytes())
+    grid.data = data  # an array.array('b') is kept as it is, not copied again
     return grid
 
 
 def pipeline_values(pipeline: ScanPipeline, internal_errors: Mapping[str, int]) -> dict[str, object]:
     """Diagnostics key/values: counters since start (rejections by reason), the pose buffer,
-    per-scan integration time (ms), the map's size in cells and the bytes of all its layers."""
+    per-scan integration time and receipt-to-integration latency (p50 / p99 of recent scans,
+    ms), the map's size in cells and the bytes of all its layers."""
     stats, poses, mapper = pipeline.stats, pipeline.sync.poses, pipeline.mapper
     rows, cols = mapper.shape
     return {
@@ -83,6 +86,8 @@ def pipeline_values(pipeline: ScanPipeline, internal_errors: Mapping[str, int]) 
         "pose_buffer_span_s": f"{poses.duration:.3f}",
         "integration_time_p50_ms": f"{1e3 * stats.integration_percentile(50):.3f}",
         "integration_time_p99_ms": f"{1e3 * stats.integration_percentile(99):.3f}",
+        "latency_p50_ms": f"{1e3 * stats.latency_percentile(50):.3f}",
+        "latency_p99_ms": f"{1e3 * stats.latency_percentile(99):.3f}",
         "map_width": cols,
         "map_height": rows,
         "map_cells": rows * cols,
@@ -113,7 +118,8 @@ def diagnostic_array(
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The descriptor of one parameter: type, description, read_only, range and choices."""
+    """The descriptor of one parameter: type, description, read_only, range, and choices or
+    "a non-empty frame id" as additional constraints."""
     kind = type(spec.default)
     descriptor = ParameterDescriptor(
         name=spec.name,
@@ -123,6 +129,8 @@ def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
     )
     if spec.choices:
         descriptor.additional_constraints = f"one of: {', '.join(spec.choices)}"
+    elif spec.frame_id:
+        descriptor.additional_constraints = "a non-empty frame id"
     if kind is float and (spec.low is not None or spec.high is not None):
         low = -sys.float_info.max if spec.low is None else float(spec.low)
         high = sys.float_info.max if spec.high is None else float(spec.high)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
+from mrf_occupancy_ros import map_io
 from mrf_occupancy_ros.map_io import (
     MapFileError,
     occupancy_to_pixels,
@@ -15,6 +16,7 @@ from mrf_occupancy_ros.map_io import (
     read_map,
     read_pgm,
     write_map,
+    write_map_pair,
     write_png,
 )
 
@@ -197,6 +199,54 @@ def test_write_map_rejects_bad_thresholds(tmp_path):
     with pytest.raises(ValueError):
         write_map(tmp_path / "m", TRINARY, 0.05, (0.0, 0.0), occupied_thresh=0.2, free_thresh=0.6)
     assert not any(tmp_path.iterdir())
+
+
+def test_write_map_pair_writes_both_maps_trinary_under_their_stems(tmp_path):
+    raw = RNG.integers(-1, 101, size=(5, 6)).astype(np.int8)  # scale values: classified on write
+    filtered = TRINARY
+    directory = tmp_path / "new" / "folder"
+    written = write_map_pair(
+        directory, raw, filtered, 0.1, (-2.0, 3.5), 0.7, 0.2, raw_stem="grid_raw", filtered_stem="grid"
+    )
+    names = ["grid_raw.pgm", "grid_raw.yaml", "grid.pgm", "grid.yaml"]
+    assert written == [directory / name for name in names]
+    assert sorted(path.name for path in directory.iterdir()) == sorted(names)  # no staging folder left
+    for stem, values in (("grid_raw", raw), ("grid", filtered)):
+        metadata = yaml.safe_load((directory / f"{stem}.yaml").read_text())
+        assert metadata["image"] == f"{stem}.pgm" and metadata["mode"] == "trinary"
+        assert metadata["origin"] == [-2.0, 3.5, 0.0] and metadata["resolution"] == 0.1
+        assert (metadata["occupied_thresh"], metadata["free_thresh"]) == (0.7, 0.196)
+        pixels = read_pgm(directory / f"{stem}.pgm")
+        np.testing.assert_array_equal(pixels, occupancy_to_pixels(values, "trinary", 0.7, 0.2), err_msg=stem)
+    expected_raw = np.where(raw > 70, 100, np.where((raw >= 0) & (raw < 20), 0, -1))
+    np.testing.assert_array_equal(read_map(directory / "grid_raw.yaml").values, expected_raw)
+    np.testing.assert_array_equal(read_map(directory / "grid.yaml").values, filtered)
+
+
+def test_write_map_pair_replaces_symlinks_and_replaces_nothing_on_failure(tmp_path, monkeypatch):
+    outside = tmp_path / "precious.txt"
+    outside.write_text("keep me")
+    directory = tmp_path / "maps"
+    directory.mkdir()
+    (directory / "map.pgm").symlink_to(outside)
+    write_map_pair(directory, TRINARY, TRINARY, 0.05, (0.0, 0.0), raw_stem="map_raw", filtered_stem="map")
+    assert outside.read_text() == "keep me" and not (directory / "map.pgm").is_symlink()
+    np.testing.assert_array_equal(read_pgm(directory / "map.pgm"), occupancy_to_pixels(TRINARY))
+
+    # The filtered map's write fails (disk full) after the raw one's: no file is replaced.
+    before = {path.name: path.read_bytes() for path in directory.iterdir()}
+
+    def full_disk_for_the_filtered_map(yaml_path, *args):
+        if Path(yaml_path).stem == "map":
+            raise OSError(28, "No space left on device")
+        return write_map(yaml_path, *args)
+
+    monkeypatch.setattr(map_io, "write_map", full_disk_for_the_filtered_map)
+    with pytest.raises(OSError, match="No space left"):
+        write_map_pair(
+            directory, TRINARY[:2], TRINARY[:2], 0.05, (0.0, 0.0), raw_stem="map_raw", filtered_stem="map"
+        )
+    assert {path.name: path.read_bytes() for path in directory.iterdir()} == before
 
 
 # -- PNG -----------------------------------------------------------------------------------

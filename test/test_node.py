@@ -1,5 +1,6 @@
 """The mrf_mapper node in-process over real DDS (loopback, one ROS_DOMAIN_ID per test): maps
-equal to the core's on the same input, pose types, laser offset, services, diagnostics.
+equal to the core's on the same input, pose types, best-effort publishers, laser offset,
+services, diagnostics (and the throttled log of a scan whose integration fails).
 
 The test spins the node and a probe node in one executor from its own thread, and sends
 each message only after the node has handled the previous one, so the node integrates
@@ -9,6 +10,7 @@ exactly the scans the core reference integrates, in the same order.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -33,7 +35,9 @@ from dds_helpers import (
     stamp_of,
 )
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import Log
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import SetBool, Trigger
@@ -42,6 +46,7 @@ from mrf_occupancy_ros import params
 from mrf_occupancy_ros.map_io import occupancy_to_pixels, read_map, read_pgm
 from mrf_occupancy_ros.mapper import OnlineMapper
 from mrf_occupancy_ros.messages import POSE_TYPES
+from mrf_occupancy_ros.node import WARN_THROTTLE
 from mrf_occupancy_ros.scan import Pose2D
 
 pytestmark = pytest.mark.dds
@@ -92,7 +97,9 @@ def test_each_pose_type(launch: Launcher, pose_type: str) -> None:
 def test_laser_offset_moves_the_laser_on_the_base(launch: Launcher) -> None:
     offset = Pose2D(0.15, -0.05, 0.4)
     node, harness = launch(laser_x=offset.x, laser_y=offset.y, laser_yaw=offset.yaw)
-    harness.publisher(LaserScan, "scan", qos_profile_sensor_data)  # best-effort scans (the others: reliable)
+    # Best-effort publishers (the other tests': reliable) match the node's best-effort readers.
+    harness.publisher(LaserScan, "scan", qos_profile_sensor_data)
+    harness.publisher(PoseStamped, "pose", qos_profile_sensor_data)
     run = drive(count=12, between_poses=False, laser_offset=offset)
     send(node, harness, run.pose_msgs(), "pose")
     send(node, harness, run.scan_msgs(), "scan")
@@ -118,7 +125,7 @@ def diagnostics_values(msg: DiagnosticArray) -> dict[str, str]:
     return {pair.key: pair.value for pair in status.values}
 
 
-def test_diagnostics_count_everything(launch: Launcher) -> None:
+def test_diagnostics_count_everything(launch: Launcher, monkeypatch: pytest.MonkeyPatch) -> None:
     node, harness = launch()
     run = drive(count=10)
     pose_msgs, scan_msgs = run.pose_msgs(), run.scan_msgs()
@@ -151,6 +158,10 @@ def test_diagnostics_count_everything(launch: Launcher) -> None:
         run.pose_stamps[-1] - run.pose_stamps[0], abs=1e-3
     )
     assert 0.0 < float(values["integration_time_p50_ms"]) <= float(values["integration_time_p99_ms"])
+    # Receipt to the end of integration: at least the integration itself, scan by scan.
+    assert 0.0 < float(values["latency_p50_ms"]) <= float(values["latency_p99_ms"])
+    assert float(values["latency_p50_ms"]) >= float(values["integration_time_p50_ms"])
+    assert float(values["latency_p99_ms"]) >= float(values["integration_time_p99_ms"])
     rows, cols = node.mapper.shape
     assert (values["map_height"], values["map_width"]) == (str(rows), str(cols))
     assert values["map_cells"] == str(rows * cols) and rows * cols > 0
@@ -164,6 +175,36 @@ def test_diagnostics_count_everything(launch: Launcher) -> None:
     assert [status.level for status in statuses][-1] == DiagnosticStatus.OK  # nothing new rejected
     assert any(status.level == DiagnosticStatus.WARN and "rejected" in status.message for status in statuses)
     assert not node.internal_errors
+
+    # Scans whose integration raises: counted, an ERROR status, one log line per throttle period.
+    rosout = harness.inbox(Log, "/rosout", 100)
+
+    def insert_scan(*_: object) -> None:
+        raise RuntimeError("injected integration failure")
+
+    monkeypatch.setattr(node.mapper, "insert_scan", insert_scan)
+    started = time.monotonic()
+    send(node, harness, run.scan_msgs()[:3], "scan")
+    periods = 1 + int((time.monotonic() - started) / WARN_THROTTLE)  # 1 unless the machine is very slow
+    assert node.pipeline.stats.scans_rejected["internal_error"] == 3
+    done = len(inbox.messages)
+    harness.spin_until(lambda: len(inbox.messages) > done, "diagnostics after the failures")
+    status = inbox.latest.status[0]
+    assert (status.level, status.message) == (DiagnosticStatus.ERROR, "mapping; 3 internal errors")
+    values = diagnostics_values(inbox.latest)
+    assert (values["scans_rejected.internal_error"], values["scans_integrated"]) == ("3", str(len(scan_msgs)))
+
+    def integration_errors() -> list[Log]:
+        return [log for log in rosout.messages if log.name == "mrf_mapper.internal.integration"]
+
+    harness.spin_until(integration_errors, "the integration error on /rosout")
+    harness.spin_for(0.3)
+    logs = integration_errors()
+    assert 1 <= len(logs) <= periods < 3, "three failures, at most one line per throttle period"
+    assert logs[0].level == Log.ERROR
+    assert logs[0].msg.startswith("internal error integrating a scan:\nTraceback")
+    assert "RuntimeError: injected integration failure" in logs[0].msg
+    assert not node.internal_errors  # counted by the pipeline, as rejected scans
 
 
 def test_save_map_writes_both_maps_inside_map_save_dir(launch: Launcher, tmp_path: Path) -> None:

@@ -29,6 +29,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
 
 from mrf_occupancy_ros import params
 from mrf_occupancy_ros.conversions import occupancy_values
@@ -125,6 +126,12 @@ def test_params_file_sets_every_parameter(launch: Launcher, tmp_path: Path) -> N
     )
     (pose_subscription,) = [sub for sub in node.subscriptions if sub.topic_name == "/pose"]
     assert pose_subscription.msg_type is Odometry
+    qos = pose_subscription.qos_profile  # best effort: reliable and best-effort publishers match
+    assert (qos.reliability, qos.durability, qos.depth) == (
+        QoSReliabilityPolicy.BEST_EFFORT,
+        QoSDurabilityPolicy.VOLATILE,
+        100,
+    )
 
 
 @pytest.mark.dds
@@ -155,6 +162,7 @@ def test_parameters_are_declared_with_descriptors(launch: Launcher) -> None:
             assert spec.high is None or bounds.to_value == spec.high
             assert bounds.step == (2 if spec.odd else 0), spec.name
         assert all(choice in descriptor.additional_constraints for choice in spec.choices)
+        assert ("non-empty frame id" in descriptor.additional_constraints) == spec.frame_id, spec.name
     assert {spec.name for spec in PARAMETERS if spec.read_only} >= {"resolution", "pose_type", "map_frame"}
 
 
@@ -248,6 +256,7 @@ BAD_VALUES = [
     ("free_thresh", 0.9, "free_thresh"),  # above occupied_thresh: refused by OutputConfig
     ("output_mode", "raw", "output_mode must be one of"),
     ("resolution", 0.2, "read-only"),
+    ("map_frame", "", "read-only"),
     ("sigma2", 1, "type"),  # an integer for a double
 ]
 
@@ -276,4 +285,10 @@ def test_bad_values_are_refused_and_change_nothing(launch: Launcher) -> None:
     assert not result.successful and "free_thresh" in result.reason
     assert node.get_parameter("sigma2").value == 0.25 and node.mapper.config.filter.sigma2 == 0.25
     assert snapshot(node.mapper) == before
+    # map_frame is read-only, so rclpy refuses it before the on-set callback runs (BAD_VALUES);
+    # the callback refuses an empty frame id on its own too (at start: exit 2, test_node_process).
+    for empty in ("", "/"):
+        result = node._validate_parameters([Parameter("map_frame", value=empty)])
+        assert not result.successful and "map_frame must be a non-empty frame id" in result.reason, empty
+    assert node.pipeline.map_frame == node.get_parameter("map_frame").value == "map"
     assert not node.internal_errors

@@ -1,6 +1,6 @@
 """The installed ``mrf_mapper`` executable as a subprocess over real DDS: maps equal to the
 core's, throttled warnings, SIGTERM / SIGINT exit 0 (saving with save_on_shutdown), and
-unusable parameters exit 2 with one line on stderr.
+unusable parameters or params files exit 2 with one line on stderr.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from dds_helpers import (
     stamp_of,
 )
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import LaserScan
 
 from mrf_occupancy_ros.map_io import occupancy_to_pixels, read_map, read_pgm
@@ -90,6 +91,18 @@ def diagnostics_value(inbox: Any, key: str) -> int | None:
     return int(values.get(key, 0))
 
 
+def publish_until_heard(harness: Harness, publisher: Any, rejected: Any, diagnostics: Any, key: str) -> int:
+    """Publish ``rejected`` (a message the node refuses) until the node's ``key`` counter
+    (scans_received / poses_received) is above 0; returns it. The node's readers are best
+    effort: what is sent before a reader has matched the probe's writer is dropped."""
+    deadline = time.monotonic() + WAIT
+    publisher.publish(rejected)
+    while not harness.wait(lambda: diagnostics_value(diagnostics, key), 0.5):
+        assert time.monotonic() < deadline, f"no {key} within {WAIT} s"
+        publisher.publish(rejected)
+    return diagnostics_value(diagnostics, key) or 0
+
+
 def test_executable_maps_like_the_core_and_saves_on_sigterm(tmp_path: Path) -> None:
     domain_id, save_dir = next_domain_id(), tmp_path / "maps"
     path = params_file(tmp_path, map_save_dir=str(save_dir), save_on_shutdown=True)
@@ -101,21 +114,23 @@ def test_executable_maps_like_the_core_and_saves_on_sigterm(tmp_path: Path) -> N
         try:
             diagnostics = harness.inbox(DiagnosticArray, "/diagnostics")
             harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
-            pose_publisher = harness.publisher(type(pose_msgs[0]), "pose")
-            for msg in pose_msgs:  # reliable, depth 100 on both sides: none is lost
-                pose_publisher.publish(msg)
-            harness.spin_until(
-                lambda: diagnostics_value(diagnostics, "poses_received") == len(pose_msgs), "poses"
+            # Frameless poses and unstamped scans (both rejected) until the node hears one,
+            # then the real ones, paced: best effort into the node, so none may overflow its queue.
+            pose_publisher = harness.publisher(PoseStamped, "pose")
+            frameless = publish_until_heard(
+                harness, pose_publisher, PoseStamped(), diagnostics, "poses_received"
             )
+            for msg in pose_msgs:
+                pose_publisher.publish(msg)
+                harness.spin_for(0.01)
+            harness.spin_until(
+                lambda: diagnostics_value(diagnostics, "poses_received") == len(pose_msgs) + frameless,
+                "poses",
+            )
+            assert diagnostics_value(diagnostics, "poses_rejected.wrong_frame") == frameless
             scan_publisher = harness.publisher(LaserScan, "scan")
-            # Best effort drops what is sent before the node's reader matches: send unstamped
-            # (rejected) scans until one arrives, then the real ones.
-            deadline = time.monotonic() + WAIT
-            scan_publisher.publish(LaserScan())
-            while not harness.wait(lambda: diagnostics_value(diagnostics, "scans_received"), 0.5):
-                assert time.monotonic() < deadline, f"the node received no scan within {WAIT} s"
-                scan_publisher.publish(LaserScan())
-            for msg in scan_msgs:  # best effort into the node: paced so its queue never overflows
+            publish_until_heard(harness, scan_publisher, LaserScan(), diagnostics, "scans_received")
+            for msg in scan_msgs:
                 scan_publisher.publish(msg)
                 harness.spin_for(0.03)
             harness.spin_until(
@@ -168,15 +183,56 @@ UNUSABLE = [
     (["-p", "laser_x:=1"], "laser_x"),  # an integer for a double
     (["-p", "kernel_mode:=bogus"], "kernel_mode must be one of"),
     (["-p", "resolution:=-1.0"], "resolution"),
+    (["-p", "map_frame:=''"], "map_frame must be a non-empty frame id"),
+    (["--log-level", "loud"], "Couldn't parse log level"),  # refused by rcl_init
+    (["--no-such-flag"], "unknown ROS arguments"),
+]
+UNUSABLE_FILES = [
+    ("missing", None, ["params file", "missing.yaml", "Error opening YAML file"]),
+    (
+        "malformed",
+        "mrf_mapper:\n  ros__parameters:\n    resolution: [0.1\n",
+        ["params file", "malformed.yaml"],
+    ),
+    (
+        "empty_map_frame",
+        "mrf_mapper:\n  ros__parameters:\n    map_frame: ''\n",
+        ["map_frame must be a non-empty frame id"],
+    ),
 ]
 
 
-def test_unusable_parameters_exit_2_with_one_line() -> None:
-    environment = dds_environment(next_domain_id())
+@pytest.fixture(scope="module")
+def refusal_environment() -> dict[str, str]:
+    """One domain for every run that exits at start (a node lives there for a moment at most)."""
+    return dds_environment(next_domain_id())
+
+
+def refusal(ros_args: list[str], environment: dict[str, str]) -> str:
+    """The executable's one stderr line when it refuses to start: exit 2, no traceback."""
+    command = [str(EXECUTABLE), "--ros-args", *ros_args]
+    result = subprocess.run(command, env=environment, capture_output=True, text=True, timeout=WAIT)
+    assert result.returncode == 2, (ros_args, result.stderr)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("mrf_mapper: "), (ros_args, result.stderr)
+    assert " at /" not in lines[0], lines[0]  # rcl's source locations are left out
+    assert "Traceback" not in result.stderr and not result.stdout, result.stdout
+    return lines[0]
+
+
+def test_unusable_parameters_exit_2_with_one_line(refusal_environment: dict[str, str]) -> None:
     for ros_args, message in UNUSABLE:
-        command = [str(EXECUTABLE), "--ros-args", *ros_args]
-        result = subprocess.run(command, env=environment, capture_output=True, text=True, timeout=WAIT)
-        assert result.returncode == 2, (ros_args, result.stderr)
-        errors = [line for line in result.stderr.splitlines() if line.startswith("mrf_mapper:")]
-        assert len(errors) == 1 and message in errors[0], (ros_args, result.stderr)
-        assert "Traceback" not in result.stderr
+        assert message in refusal(ros_args, refusal_environment), ros_args
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "expected"), UNUSABLE_FILES, ids=[case[0] for case in UNUSABLE_FILES]
+)
+def test_unusable_params_files_exit_2_with_one_line(
+    tmp_path: Path, refusal_environment: dict[str, str], name: str, text: str | None, expected: list[str]
+) -> None:
+    path = tmp_path / f"{name}.yaml"
+    if text is not None:
+        path.write_text(text)
+    line = refusal(["--params-file", str(path)], refusal_environment)
+    assert all(part in line for part in expected), line

@@ -84,6 +84,9 @@ def feed(harness: Harness, poses: list[Any], scans: list[Any]) -> None:
     harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
     integrated_before = counted(diagnostics, "scans_integrated")
     pose_publisher = harness.publisher(PoseStamped, "pose")
+    # The node's pose reader is best effort: send only once both sides have matched.
+    harness.spin_until(lambda: pose_publisher.get_subscription_count() > 0, "the pose reader to match")
+    harness.spin_for(0.5)
     for start in range(0, len(poses), POSE_BATCH):
         batch = poses[start : start + POSE_BATCH]
         for msg in batch:

@@ -61,6 +61,16 @@ def test_check_messages():
     assert "must be >= 0.0001" in SPECS["sigma2"].check(0.0)
     assert "must be <= 31" in SPECS["kernel_size"].check(33)
     assert "must be one of paper, exact" in SPECS["kernel_mode"].check("gauss")
+    assert SPECS["map_frame"].check("") == "map_frame must be a non-empty frame id, got ''"
+
+
+def test_frame_id_parameters_refuse_empty_frames():
+    # '' would take poses without a frame_id (and '/', as check_frame drops a leading '/').
+    assert [spec.name for spec in PARAMETERS if spec.frame_id] == ["map_frame"]
+    for empty in ("", " \t", "/", " / "):
+        assert "must be a non-empty frame id" in SPECS["map_frame"].check(empty), repr(empty)
+    assert SPECS["map_frame"].check("world") is None and SPECS["map_frame"].check("/map") is None
+    assert SPECS["state_path"].check("") is None  # not a frame: '' = off
 
 
 def write(tmp_path, text: str):
@@ -140,6 +150,8 @@ def test_empty_or_unrelated_params_files_give_the_defaults(tmp_path):
         ("pose_type: geometry_msgs/msg/Pose", "pose_type must be one of"),
         ("clamp_max: -1.0", "clamp_max must be >= 1e-06"),
         ("laser_yaw: 7.0", "laser_yaw must be <= 6.28318"),
+        ("map_frame: ''", "map_frame must be a non-empty frame id"),
+        ("map_frame: /", "map_frame must be a non-empty frame id"),
     ],
 )
 def test_bad_values_raise_params_error(tmp_path, line, message):
