@@ -223,8 +223,13 @@ def room_ranges(laser: Pose2D, angles: np.ndarray) -> np.ndarray:
 
 def scan_msg(stamp: float, scan: CoreScan, frame: str = "laser") -> LaserScan:
     """A sensor_msgs/LaserScan holding exactly ``scan`` (whose floats are float32 values)."""
+    return laser_scan(Header(stamp=stamp_msg(stamp), frame_id=frame), scan)
+
+
+def laser_scan(header: Header, scan: CoreScan) -> LaserScan:
+    """A sensor_msgs/LaserScan with ``header`` holding exactly ``scan``'s fields."""
     msg = LaserScan(
-        header=Header(stamp=stamp_msg(stamp), frame_id=frame),
+        header=header,
         angle_min=scan.angle_min,
         angle_max=scan.angle_max,
         angle_increment=scan.angle_increment,

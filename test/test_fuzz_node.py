@@ -11,7 +11,6 @@ over from one example to the next, so a shrunk example would not replay the fail
 
 from __future__ import annotations
 
-import array
 import dataclasses
 import math
 import os
@@ -22,7 +21,7 @@ import fuzz_messages
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from dds_helpers import FAST, Harness, ros_context, send
+from dds_helpers import FAST, Harness, laser_scan, ros_context, send
 from diagnostic_msgs.msg import DiagnosticArray
 from fuzz_messages import (
     BUFFER_SPAN,
@@ -64,16 +63,7 @@ def header(stamp_ns: int, frame_id: str) -> Header:
 
 
 def scan_msg(scan: Scan, stamp_ns: int) -> LaserScan:
-    msg = LaserScan(
-        header=header(stamp_ns, "laser"),
-        angle_min=scan.angle_min,
-        angle_max=scan.angle_max,
-        angle_increment=scan.angle_increment,
-        range_min=scan.range_min,
-        range_max=scan.range_max,
-    )
-    msg.ranges = array.array("f", scan.ranges.astype(np.float32).tobytes())
-    return msg
+    return laser_scan(header(stamp_ns, "laser"), scan)
 
 
 def pose_msg(pose: fuzz_messages.Pose, stamp_ns: int) -> PoseStamped:
