@@ -46,6 +46,11 @@ def _jit(function):
     return numba.njit(cache=True, nogil=True)(function) if AVAILABLE else function
 
 
+def _jit_inline(function):
+    """_jit, inlined into its callers (per-cell helpers of hot loops)."""
+    return numba.njit(cache=True, nogil=True, inline="always")(function) if AVAILABLE else function
+
+
 @_jit
 def _mark(bitmap: np.ndarray, index: int) -> bool:
     """Set bit ``index``; True if it was clear."""
@@ -189,62 +194,110 @@ def _gated(
 
 
 @_jit
-def _row_runs(index: np.ndarray, starts: np.ndarray, width: int, height: int, radius: int) -> tuple:
-    """Per box row y, the runs [low[k], high[k]] (k from run_starts[y] to run_starts[y + 1])
-    of target columns + r within ``radius`` columns of a cell of the row."""
-    low = np.empty(index.size, dtype=np.int64)
-    high = np.empty(index.size, dtype=np.int64)
-    run_starts = np.empty(height + 1, dtype=np.int64)
-    count = 0
-    for y in range(height):
-        run_starts[y] = count
-        for i in range(starts[y], starts[y + 1]):
-            x = index[i] - y * width
-            if count > run_starts[y] and x <= high[count - 1] + 1:
-                high[count - 1] = x + 2 * radius
-            else:
-                low[count], high[count] = x, x + 2 * radius
-                count += 1
-    run_starts[height] = count
-    return low, high, run_starts
+def _lowest_bit(word: np.uint64) -> int:
+    """Index of the lowest set bit of a non-zero word."""
+    return _DE_BRUIJN_BITS[((word & (~word + _ONE)) * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
 
 
 @_jit
-def _correlate_run(
-    sums: np.ndarray, ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int
-) -> None:
-    """sums[t] = sum over taps (a, b) in C order of kernel[a, b] * ring[bases[a] + t + b]."""
-    size = kernel.shape[0]
-    for target in range(start, stop):
-        total = 0.0
-        for a in range(size):
-            offset = bases[a] + target
-            for b in range(size):
-                total += kernel[a, b] * ring[offset + b]
-        sums[target] = total
+def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
+    """The first index >= ``start`` whose bit in ``bits`` is set (clear with ``set_bit``
+    False), or bits.size * 64 if there is none."""
+    word_index = start >> 6
+    if word_index >= bits.size:
+        return bits.size << 6
+    word = bits[word_index] if set_bit else ~bits[word_index]
+    word &= ~((_ONE << np.uint64(start & 63)) - _ONE)
+    while word == 0:
+        word_index += 1
+        if word_index >= bits.size:
+            return bits.size << 6
+        word = bits[word_index] if set_bit else ~bits[word_index]
+    return (word_index << 6) + _lowest_bit(word)
 
 
 @_jit
-def _correlate_run_3x3(
-    sums: np.ndarray, ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int
-) -> None:
-    """_correlate_run for a 3 x 3 kernel, unrolled (the same operations in the same order)."""
+def _mark_range(bits: np.ndarray, low: int, high: int) -> None:
+    """Set bits ``low`` to ``high``, both included."""
+    for word_index in range(low >> 6, (high >> 6) + 1):
+        first = max(low, word_index << 6) & 63
+        last = min(high, (word_index << 6) + 63) & 63
+        span = np.uint64(last - first)  # bits set - 1
+        bits[word_index] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(first)
+
+
+@_jit_inline
+def _store_target(
+    cell: int, total: float, filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
+    occupied_above: np.float32, free_below: np.float32,
+) -> None:  # fmt: skip
+    """F[cell] += float32(total); the cell becomes known and its value the trinary one of F
+    (which the gated mode and the scale output overwrite afterwards)."""
+    value = filtered[cell] + np.float32(total)
+    filtered[cell] = value
+    filtered_known[cell] = True
+    filtered_values[cell] = _trinary(value, occupied_above, free_below)
+
+
+@_jit
+def _filter_run_3x3(
+    ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int, shift: int,
+    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
+    occupied_above: np.float32, free_below: np.float32,
+) -> None:  # fmt: skip
+    """_filter_run for a 3 x 3 kernel, unrolled (the same operations in the same order),
+    the 3 x 3 window of D slid along the row in registers."""
     k00, k01, k02 = kernel[0, 0], kernel[0, 1], kernel[0, 2]
     k10, k11, k12 = kernel[1, 0], kernel[1, 1], kernel[1, 2]
     k20, k21, k22 = kernel[2, 0], kernel[2, 1], kernel[2, 2]
     r0, r1, r2 = bases[0], bases[1], bases[2]
+    a0, a1 = ring[r0 + start], ring[r0 + start + 1]
+    b0, b1 = ring[r1 + start], ring[r1 + start + 1]
+    c0, c1 = ring[r2 + start], ring[r2 + start + 1]
+    for t in range(start, stop):
+        a2, b2, c2 = ring[r0 + t + 2], ring[r1 + t + 2], ring[r2 + t + 2]
+        total = 0.0
+        total += k00 * a0
+        total += k01 * a1
+        total += k02 * a2
+        total += k10 * b0
+        total += k11 * b1
+        total += k12 * b2
+        total += k20 * c0
+        total += k21 * c1
+        total += k22 * c2
+        _store_target(t + shift, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+        a0, a1, b0, b1, c0, c1 = a1, a2, b1, b2, c1, c2
+
+
+@_jit
+def _filter_run(
+    ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int, shift: int,
+    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
+    occupied_above: np.float32, free_below: np.float32,
+) -> None:  # fmt: skip
+    """F at the targets ``start`` to ``stop`` - 1 (column + r) of one row: the sum over
+    taps (a, b) in C order of kernel[a, b] * ring[bases[a] + t + b], by _store_target."""
+    size = kernel.shape[0]
     for t in range(start, stop):
         total = 0.0
-        total += k00 * ring[r0 + t]
-        total += k01 * ring[r0 + t + 1]
-        total += k02 * ring[r0 + t + 2]
-        total += k10 * ring[r1 + t]
-        total += k11 * ring[r1 + t + 1]
-        total += k12 * ring[r1 + t + 2]
-        total += k20 * ring[r2 + t]
-        total += k21 * ring[r2 + t + 1]
-        total += k22 * ring[r2 + t + 2]
-        sums[t] = total
+        for a in range(size):
+            offset = bases[a] + t
+            for b in range(size):
+                total += kernel[a, b] * ring[offset + b]
+        _store_target(t + shift, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+
+
+@_jit
+def _gate_run(
+    first: int, stop: int, raw: np.ndarray, observed: np.ndarray, filtered: np.ndarray,
+    filtered_values: np.ndarray, grid_width: int, occupied_above: np.float32, free_below: np.float32,
+    confident_above: np.float32, kept_floor: np.float32,
+) -> None:  # fmt: skip
+    """The trinary values of the gated map at grid cells ``first`` to ``stop`` - 1."""
+    for cell in range(first, stop):
+        value = _gated(raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor)
+        filtered_values[cell] = _trinary(value, occupied_above, free_below)
 
 
 @_jit
@@ -258,69 +311,65 @@ def _filter_cells(
     """F += v_n (*) D over the cells within the kernel radius of a scan cell, row by row.
 
     The 2r + 1 source rows of D around a target row are kept dense in a ring of row
-    buffers (rows beyond the box are zero, and adding their zero products changes no sum);
-    the target cells of the row are the union of the source rows' runs."""
+    buffers (rows beyond the box are zero, and adding their zero products changes no sum),
+    each with a bitmap of the target columns within r of its cells; a target row's cells
+    are the union of those bitmaps, taken run by run."""
     size = kernel.shape[0]
     radius = size // 2
     stride = width + 4 * radius
     ring = np.zeros(size * stride, dtype=np.float64)  # D of row y, column x: [(y % size) * stride + x + 2r]
-    sums = np.empty(width + 2 * radius, dtype=np.float64)  # of one target row, by column + r
-    low, high, run_starts = _row_runs(index, starts, width, height, radius)
-    merged_low = np.empty(low.size, dtype=np.int64)
-    merged_high = np.empty(low.size, dtype=np.int64)
-    heads = np.empty(size, dtype=np.int64)
+    columns = width + 2 * radius  # target columns + r
+    spans = np.zeros((size, (columns >> 6) + 1), dtype=np.uint64)  # by slot; bits past columns stay 0
+    union = np.empty(spans.shape[1], dtype=np.uint64)
     bases = np.empty(size, dtype=np.int64)
     for y in range(-radius, height + radius):
         entering = y + radius  # source row y + r joins the ring, row y - r - 1 leaves it
-        base = (entering % size) * stride + 2 * radius
+        slot = entering % size
+        base = slot * stride + 2 * radius
         leaving = entering - size
         if 0 <= leaving < height:
             for i in range(starts[leaving], starts[leaving + 1]):
                 ring[base + index[i] - leaving * width] = 0.0
+            spans[slot, :] = 0
         if entering < height:
+            run_low, run_high = -2, -2  # the current run of consecutive source columns
             for i in range(starts[entering], starts[entering + 1]):
-                ring[base + index[i] - entering * width] = applied[i]
-        first, last = max(0, y - radius), min(height - 1, y + radius)
-        for k in range(last - first + 1):
-            heads[k] = run_starts[first + k]
-        merged = 0
-        while True:  # merge the source rows' runs, ascending
-            best, best_low = -1, 1 << 62
-            for k in range(last - first + 1):
-                if heads[k] < run_starts[first + k + 1] and low[heads[k]] < best_low:
-                    best, best_low = k, low[heads[k]]
-            if best < 0:
-                break
-            run_high = high[heads[best]]
-            heads[best] += 1
-            if merged > 0 and best_low <= merged_high[merged - 1] + 1:
-                merged_high[merged - 1] = max(merged_high[merged - 1], run_high)
-            else:
-                merged_low[merged], merged_high[merged] = best_low, run_high
-                merged += 1
+                x = index[i] - entering * width
+                ring[base + x] = applied[i]
+                if x != run_high + 1:
+                    if run_low >= 0:
+                        _mark_range(spans[slot], run_low, run_high + 2 * radius)
+                    run_low = x
+                run_high = x
+            if run_low >= 0:
+                _mark_range(spans[slot], run_low, run_high + 2 * radius)
+        for w in range(union.size):
+            bits = spans[0, w]
+            for k in range(1, size):
+                bits |= spans[k, w]
+            union[w] = bits
         for a in range(size):
             bases[a] = ((y + a - radius) % size) * stride
         shift = (y + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - radius  # column + r -> grid
-        for m in range(merged):
-            start, stop = merged_low[m], merged_high[m] + 1
+        start = _next_bit(union, 0, True)
+        while start < columns:
+            stop = _next_bit(union, start, False)
             if size == 3:
-                _correlate_run_3x3(sums, ring, kernel, bases, start, stop)
+                _filter_run_3x3(
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
+                    occupied_above, free_below,
+                )  # fmt: skip
             else:
-                _correlate_run(sums, ring, kernel, bases, start, stop)
-            for t in range(start, stop):
-                filtered[t + shift] += np.float32(sums[t])
-            for t in range(start, stop):
-                filtered_known[t + shift] = True
-            if trinary and gated:
-                for t in range(start, stop):
-                    cell = t + shift
-                    value = _gated(
-                        raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor
-                    )
-                    filtered_values[cell] = _trinary(value, occupied_above, free_below)
-            elif trinary:
-                for t in range(start, stop):
-                    filtered_values[t + shift] = _trinary(filtered[t + shift], occupied_above, free_below)
+                _filter_run(
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
+                    occupied_above, free_below,
+                )  # fmt: skip
+            if trinary and gated:  # after the run's F: a gated value reads F, L and observed
+                _gate_run(
+                    start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
+                    occupied_above, free_below, confident_above, kept_floor,
+                )  # fmt: skip
+            start = _next_bit(union, stop, True)
 
 
 @_jit

@@ -125,3 +125,23 @@ def test_without_the_filter_only_the_raw_map_is_kept():
     assert (raw_only.filtered_values == -1).all()
     raw_only.set_filter(FilterConfig(size=5))  # the kernel is stored, F stays empty
     assert raw_only.radius == 2 and not raw_only.filtered.any()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 240), st.integers(0, 70)), max_size=12))
+def test_row_bitmaps_mark_and_find_the_runs_of_columns(ranges):
+    """The target-column bitmaps of the filter: ranges set across word boundaries, and the
+    runs found by _next_bit are exactly the union of the ranges."""
+    bits = np.zeros(5, dtype=np.uint64)  # 320 columns, the last bits always clear
+    expected = np.zeros(320, dtype=bool)
+    for low, length in ranges:
+        compiled._mark_range(bits, low, low + length)
+        expected[low : low + length + 1] = True
+    found = np.zeros(320, dtype=bool)
+    start = compiled._next_bit(bits, 0, True)
+    while start < 320:
+        stop = compiled._next_bit(bits, start, False)
+        assert stop > start and not found[start:stop].any()
+        found[start:stop] = True
+        start = compiled._next_bit(bits, stop, True)
+    np.testing.assert_array_equal(found, expected)
