@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import sys
 import time
 from importlib import metadata
@@ -35,7 +36,7 @@ TARGETS = {
     "filter_cost_ratio": 1.5,
     "large_to_small_ratio": 1.2,
     "build_both_ms": 30.0,
-    "integration_ms_p99": 25.0,
+    "latency_ms_p99": 25.0,
     "bytes_per_cell": 12.0,
 }
 """The issue's targets: at least the first, at most the others."""
@@ -137,9 +138,14 @@ def table(results: dict[str, Any]) -> str:
                 "0",
             ),
             (
-                "4. live: integration ms p50 / p99",
-                f"{live_result['integration_ms_p50']:.2f} / {live_result['integration_ms_p99']:.2f}",
+                "4. live: receipt-to-integration latency ms p50 / p99",
+                f"{live_result['latency_ms_p50']:.2f} / {live_result['latency_ms_p99']:.2f}",
                 "p99 <= 25",
+            ),
+            (
+                "4. live: integration (insert_scan) ms p50 / p99",
+                f"{live_result['integration_ms_p50']:.2f} / {live_result['integration_ms_p99']:.2f}",
+                "",
             ),
             ("4. live: node CPU, % of one core", f"{live_result['node_cpu_percent_of_one_core']:.0f}", ""),
         ]
@@ -171,6 +177,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0:
         print("mrf_bench: --scans and --repeats must be >= 1, --live-seconds >= 0", file=sys.stderr)
         sys.exit(2)
+    # SIGTERM exits through the finally blocks, so the live item's node is stopped too.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:

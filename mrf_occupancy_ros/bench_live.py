@@ -4,8 +4,9 @@ The node runs as its own process (``python -m mrf_occupancy_ros.node``) on ROS_D
 95 with discovery limited to loopback; this process publishes, per tick, a PoseStamped of
 the laser (map frame, the laser at the base) and then the LaserScan with the same stamp,
 so every scan finds its pose at once. Counts and per-scan integration times come from the
-node's /diagnostics (integration time = OnlineMapper.insert_scan; the node reports no
-receipt-to-integration latency of its own). CPU is the node's user + system time from
+node's /diagnostics: latency = from the scan's receipt by the node to the end of its
+integration, integration time = OnlineMapper.insert_scan alone (p50 / p99 over the node's
+recent-scan window). CPU is the node's user + system time from
 /proc over the publishing window, in percent of one core.
 """
 
@@ -161,6 +162,8 @@ def _publish(
         "scans_integrated": integrated,
         "scans_dropped": count - integrated,
         "scans_rejected": _count(newest, "scans_rejected"),
+        "latency_ms_p50": float(newest.get("latency_p50_ms", "nan")),
+        "latency_ms_p99": float(newest.get("latency_p99_ms", "nan")),
         "integration_ms_p50": float(newest.get("integration_time_p50_ms", "nan")),
         "integration_ms_p99": float(newest.get("integration_time_p99_ms", "nan")),
         "node_cpu_percent_of_one_core": round(100.0 * cpu / elapsed, 1),

@@ -49,9 +49,9 @@ def panels(results: dict[str, Any]) -> list[tuple[str, list[Bar], float | None]]
     if live and "error" not in live:
         out.append(
             (
-                "4. live at 40 Hz: ms per scan integrated",
-                [("p50", live["integration_ms_p50"]), ("p99", live["integration_ms_p99"])],
-                results["targets"]["integration_ms_p99"],
+                "4. live at 40 Hz: ms from receipt to integration",
+                [("p50", live["latency_ms_p50"]), ("p99", live["latency_ms_p99"])],
+                results["targets"]["latency_ms_p99"],
             )
         )
     out.append(
