@@ -14,7 +14,9 @@
 - ``dilated_cells``: the scan's cells grown by the kernel radius, each once.
 
 Cells are tracked in bitmaps over the scan box (one bit per cell), so nothing is allocated
-per map cell. Without numba (``AVAILABLE`` False) the numpy reference path is used.
+per map cell. Hot loops index with unsigned integers: numba then skips its check for
+negative (wrap-around) indices, about a third of a tight loop's instructions. Without
+numba (``AVAILABLE`` False) the numpy reference path is used.
 Compiled code is cached on disk (numba ``cache=True``); ``warm_up`` loads or compiles it.
 """
 
@@ -54,7 +56,7 @@ def _jit_inline(function):
 @_jit
 def _mark(bitmap: np.ndarray, index: int) -> bool:
     """Set bit ``index``; True if it was clear."""
-    word, bit = index >> 6, _ONE << np.uint64(index & 63)
+    word, bit = np.uint64(index >> 6), _ONE << np.uint64(index & 63)  # unsigned: no wraparound check
     if bitmap[word] & bit:
         return False
     bitmap[word] |= bit
@@ -154,8 +156,8 @@ def apply_cells(
     applied = np.empty(index.size, dtype=np.float32)
     for y in range(height):
         shift = (y + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - y * width  # box -> grid
-        for i in range(starts[y], starts[y + 1]):
-            cell = index[i] + shift
+        for i in range(np.uint64(starts[y]), np.uint64(starts[y + 1])):
+            cell = np.uint64(index[i] + shift)
             old = raw[cell]
             if clamp:
                 new = min(max(old + delta[i], clamp_min), clamp_max)
@@ -187,19 +189,19 @@ def _gated(
     kept = centre > confident_above
     for dy in range(-1, 2):
         for dx in range(-1, 2):
-            neighbour = cell + dy * grid_width + dx
-            if neighbour != cell and observed[neighbour] and raw[neighbour] > occupied_above:
+            neighbour = np.uint64(cell + dy * grid_width + dx)
+            if (dy or dx) and observed[neighbour] and raw[neighbour] > occupied_above:
                 kept = True
     return max(value, kept_floor) if kept else value
 
 
-@_jit
+@_jit_inline
 def _lowest_bit(word: np.uint64) -> int:
     """Index of the lowest set bit of a non-zero word."""
     return _DE_BRUIJN_BITS[((word & (~word + _ONE)) * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
 
 
-@_jit
+@_jit_inline
 def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
     """The first index >= ``start`` whose bit in ``bits`` is set (clear with ``set_bit``
     False), or bits.size * 64 if there is none."""
@@ -216,14 +218,14 @@ def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
     return (word_index << 6) + _lowest_bit(word)
 
 
-@_jit
+@_jit_inline
 def _mark_range(bits: np.ndarray, low: int, high: int) -> None:
     """Set bits ``low`` to ``high``, both included."""
     for word_index in range(low >> 6, (high >> 6) + 1):
         first = max(low, word_index << 6) & 63
         last = min(high, (word_index << 6) + 63) & 63
         span = np.uint64(last - first)  # bits set - 1
-        bits[word_index] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(first)
+        bits[np.uint64(word_index)] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(first)
 
 
 @_jit_inline
@@ -250,12 +252,15 @@ def _filter_run_3x3(
     k00, k01, k02 = kernel[0, 0], kernel[0, 1], kernel[0, 2]
     k10, k11, k12 = kernel[1, 0], kernel[1, 1], kernel[1, 2]
     k20, k21, k22 = kernel[2, 0], kernel[2, 1], kernel[2, 2]
-    r0, r1, r2 = bases[0], bases[1], bases[2]
-    a0, a1 = ring[r0 + start], ring[r0 + start + 1]
-    b0, b1 = ring[r1 + start], ring[r1 + start + 1]
-    c0, c1 = ring[r2 + start], ring[r2 + start + 1]
-    for t in range(start, stop):
-        a2, b2, c2 = ring[r0 + t + 2], ring[r1 + t + 2], ring[r2 + t + 2]
+    u = np.uint64
+    one, two = u(1), u(2)
+    r0, r1, r2 = u(bases[0]), u(bases[1]), u(bases[2])
+    first, offset = u(start), u(shift)
+    a0, a1 = ring[r0 + first], ring[r0 + first + one]
+    b0, b1 = ring[r1 + first], ring[r1 + first + one]
+    c0, c1 = ring[r2 + first], ring[r2 + first + one]
+    for t in range(first, u(stop)):
+        a2, b2, c2 = ring[r0 + t + two], ring[r1 + t + two], ring[r2 + t + two]
         total = 0.0
         total += k00 * a0
         total += k01 * a1
@@ -266,7 +271,8 @@ def _filter_run_3x3(
         total += k20 * c0
         total += k21 * c1
         total += k22 * c2
-        _store_target(t + shift, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+        cell = t + offset
+        _store_target(cell, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
         a0, a1, b0, b1, c0, c1 = a1, a2, b1, b2, c1, c2
 
 
@@ -295,8 +301,12 @@ def _gate_run(
     confident_above: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """The trinary values of the gated map at grid cells ``first`` to ``stop`` - 1."""
-    for cell in range(first, stop):
-        value = _gated(raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor)
+    for cell in range(np.uint64(first), np.uint64(stop)):
+        value = filtered[cell]
+        if raw[cell] > occupied_above and observed[cell]:  # only these can be kept: no call otherwise
+            value = _gated(
+                raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor
+            )
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
 
 
@@ -328,14 +338,14 @@ def _filter_cells(
         base = slot * stride + 2 * radius
         leaving = entering - size
         if 0 <= leaving < height:
-            for i in range(starts[leaving], starts[leaving + 1]):
-                ring[base + index[i] - leaving * width] = 0.0
+            for i in range(np.uint64(starts[leaving]), np.uint64(starts[leaving + 1])):
+                ring[np.uint64(base + index[i] - leaving * width)] = 0.0
             spans[slot, :] = 0
         if entering < height:
             run_low, run_high = -2, -2  # the current run of consecutive source columns
-            for i in range(starts[entering], starts[entering + 1]):
+            for i in range(np.uint64(starts[entering]), np.uint64(starts[entering + 1])):
                 x = index[i] - entering * width
-                ring[base + x] = applied[i]
+                ring[np.uint64(base + x)] = applied[i]
                 if x != run_high + 1:
                     if run_low >= 0:
                         _mark_range(spans[slot], run_low, run_high + 2 * radius)

@@ -41,7 +41,7 @@ from mrf_occupancy_ros.mapper import OnlineMapper
 from mrf_occupancy_ros.pipeline import FUTURE_POSE, ScanPipeline, pipeline_from_params
 
 SCALE = float(os.environ.get("MRF_FUZZ_SCALE", "1"))
-STREAMS = round(160 * SCALE)
+STREAMS = round(180 * SCALE)  # about 11,000 messages; the count varies with test order
 MIN_MESSAGES = 10_000
 """Messages the stream test must have sent (the issue asks for at least 10,000)."""
 T0_NS = 1_000_000_000_000
