@@ -221,11 +221,16 @@ def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
 @_jit_inline
 def _mark_range(bits: np.ndarray, low: int, high: int) -> None:
     """Set bits ``low`` to ``high``, both included."""
-    for word_index in range(low >> 6, (high >> 6) + 1):
-        first = max(low, word_index << 6) & 63
-        last = min(high, (word_index << 6) + 63) & 63
-        span = np.uint64(last - first)  # bits set - 1
-        bits[np.uint64(word_index)] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(first)
+    low_word, high_word = low >> 6, high >> 6
+    if low_word == high_word:  # the usual case: one word
+        span = np.uint64(high - low)  # bits set - 1
+        bits[np.uint64(low_word)] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(low & 63)
+        return
+    bits[np.uint64(low_word)] |= ~np.uint64(0) << np.uint64(low & 63)
+    for word_index in range(low_word + 1, high_word):
+        bits[np.uint64(word_index)] = ~np.uint64(0)
+    span = np.uint64(high & 63)
+    bits[np.uint64(high_word)] |= (_ONE << span) - _ONE + (_ONE << span)
 
 
 @_jit_inline
