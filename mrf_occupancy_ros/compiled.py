@@ -290,13 +290,14 @@ def _filter_run(
     """F at the targets ``start`` to ``stop`` - 1 (column + r) of one row: the sum over
     taps (a, b) in C order of kernel[a, b] * ring[bases[a] + t + b], by _store_target."""
     size = kernel.shape[0]
-    for t in range(start, stop):
+    for t in range(np.uint64(start), np.uint64(stop)):
         total = 0.0
         for a in range(size):
-            offset = bases[a] + t
+            offset = np.uint64(bases[a]) + t
             for b in range(size):
-                total += kernel[a, b] * ring[offset + b]
-        _store_target(t + shift, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+                total += kernel[a, b] * ring[offset + np.uint64(b)]
+        cell = t + np.uint64(shift)
+        _store_target(cell, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
 
 
 @_jit
