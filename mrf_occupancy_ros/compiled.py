@@ -13,9 +13,10 @@
   map of filter_modes (max(F, t+) at kept cells, float32 comparisons) instead of F.
 - ``dilated_cells``: the scan's cells grown by the kernel radius, each once.
 
-Cells are tracked in bitmaps over the scan box (one bit per cell), so nothing is allocated
-per map cell. Hot loops index with unsigned integers: numba then skips its check for
-negative (wrap-around) indices, about a third of a tight loop's instructions. Without
+A scan's cells are tracked in bitmaps over the scan box (one bit per cell), the filter's
+target columns in one bitmap row per source row, so nothing is allocated per map cell.
+The per-cell loops index with unsigned integers: numba then skips its check for negative
+(wrap-around) indices, about a third of a tight loop's instructions. Without
 numba (``AVAILABLE`` False) the numpy reference path is used.
 Compiled code is cached on disk (numba ``cache=True``); ``warm_up`` loads or compiles it.
 """
@@ -63,6 +64,12 @@ def _mark(bitmap: np.ndarray, index: int) -> bool:
     return True
 
 
+@_jit_inline
+def _lowest_bit(word: np.uint64) -> int:
+    """Index of the lowest set bit of a non-zero word."""
+    return _DE_BRUIJN_BITS[((word & (~word + _ONE)) * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
+
+
 @_jit
 def _set_bits(bitmap: np.ndarray, count: int) -> np.ndarray:
     """Indices of the ``count`` set bits of ``bitmap``, ascending."""
@@ -71,10 +78,9 @@ def _set_bits(bitmap: np.ndarray, count: int) -> np.ndarray:
     for word_index in range(bitmap.size):
         word = bitmap[word_index]
         while word:
-            lowest = word & (~word + _ONE)
-            out[n] = (word_index << 6) + _DE_BRUIJN_BITS[(lowest * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
+            out[n] = (word_index << 6) + _lowest_bit(word)
             n += 1
-            word ^= lowest
+            word &= word - _ONE  # clear the lowest set bit
     return out
 
 
@@ -149,8 +155,10 @@ def apply_cells(
     gated: bool, confident_above: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
-    v_n (*) D to F (see the module docstring); with ``trinary`` also write the value layers
-    (the filtered ones of the gated map with ``gated``, within the kernel radius).
+    v_n (*) D to F (see the module docstring). With ``trinary`` the raw values of the scan's
+    cells are written, and the filtered ones within the kernel radius (of the gated map with
+    ``gated``). The filtered values are trinary ones of F in any case: with scale output the
+    caller writes them again (cell_update.apply_cells).
     Layers are flat (row-major) views of the grid's arrays, ``grid_width`` cells a row."""
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
     applied = np.empty(index.size, dtype=np.float32)
@@ -178,27 +186,20 @@ def apply_cells(
 
 
 @_jit
-def _gated(
-    raw: np.ndarray, observed: np.ndarray, filtered: np.ndarray, cell: int, grid_width: int,
-    occupied_above: np.float32, confident_above: np.float32, kept_floor: np.float32,
-) -> np.float32:  # fmt: skip
-    """filter_modes.published_at of one cell, mode gated: max(F, t+) if the cell is kept."""
-    value, centre = filtered[cell], raw[cell]
-    if not (observed[cell] and centre > occupied_above):
-        return value
-    kept = centre > confident_above
+def _kept(
+    raw: np.ndarray, observed: np.ndarray, cell: int, grid_width: int,
+    occupied_above: np.float32, confident_above: np.float32,
+) -> bool:  # fmt: skip
+    """Whether a cell the raw map calls occupied is kept by the gated mode (filter_modes):
+    it is confident, or an observed 8-neighbour is raw-occupied too."""
+    if raw[cell] > confident_above:
+        return True
     for dy in range(-1, 2):
         for dx in range(-1, 2):
             neighbour = np.uint64(cell + dy * grid_width + dx)
             if (dy or dx) and observed[neighbour] and raw[neighbour] > occupied_above:
-                kept = True
-    return max(value, kept_floor) if kept else value
-
-
-@_jit_inline
-def _lowest_bit(word: np.uint64) -> int:
-    """Index of the lowest set bit of a non-zero word."""
-    return _DE_BRUIJN_BITS[((word & (~word + _ONE)) * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
+                return True
+    return False
 
 
 @_jit_inline
@@ -219,18 +220,22 @@ def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
 
 
 @_jit_inline
+def _low_ones(count_less_one: np.uint64) -> np.uint64:
+    """A word whose lowest ``count_less_one`` + 1 bits are set (1 to 64 bits)."""
+    return (_ONE << count_less_one) - _ONE + (_ONE << count_less_one)
+
+
+@_jit_inline
 def _mark_range(bits: np.ndarray, low: int, high: int) -> None:
     """Set bits ``low`` to ``high``, both included."""
     low_word, high_word = low >> 6, high >> 6
     if low_word == high_word:  # the usual case: one word
-        span = np.uint64(high - low)  # bits set - 1
-        bits[np.uint64(low_word)] |= ((_ONE << span) - _ONE + (_ONE << span)) << np.uint64(low & 63)
+        bits[np.uint64(low_word)] |= _low_ones(np.uint64(high - low)) << np.uint64(low & 63)
         return
     bits[np.uint64(low_word)] |= ~np.uint64(0) << np.uint64(low & 63)
     for word_index in range(low_word + 1, high_word):
         bits[np.uint64(word_index)] = ~np.uint64(0)
-    span = np.uint64(high & 63)
-    bits[np.uint64(high_word)] |= (_ONE << span) - _ONE + (_ONE << span)
+    bits[np.uint64(high_word)] |= _low_ones(np.uint64(high & 63))
 
 
 @_jit_inline
@@ -306,13 +311,16 @@ def _gate_run(
     filtered_values: np.ndarray, grid_width: int, occupied_above: np.float32, free_below: np.float32,
     confident_above: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
-    """The trinary values of the gated map at grid cells ``first`` to ``stop`` - 1."""
+    """The trinary values of the gated map (max(F, t+) at kept cells, else F) at grid cells
+    ``first`` to ``stop`` - 1, the float32 comparisons of filter_modes.published_at."""
     for cell in range(np.uint64(first), np.uint64(stop)):
         value = filtered[cell]
-        if raw[cell] > occupied_above and observed[cell]:  # only these can be kept: no call otherwise
-            value = _gated(
-                raw, observed, filtered, cell, grid_width, occupied_above, confident_above, kept_floor
-            )
+        if (
+            observed[cell]
+            and raw[cell] > occupied_above
+            and _kept(raw, observed, cell, grid_width, occupied_above, confident_above)
+        ):
+            value = max(value, kept_floor)
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
 
 

@@ -85,6 +85,11 @@ CONFIGS = {
     "paper7": MapperConfig(resolution=0.1, filter=FilterConfig(size=7, sigma2=1.0)),
     "raw_only": MapperConfig(resolution=0.1, filter_enabled=False),
     "gated3": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")),
+    "gated5": MapperConfig(resolution=0.1, filter=FilterConfig(size=5, filter_mode="gated")),
+    # A 1 x 1 kernel (r = 0): one ring slot, no neighbours in the filter; the gate looks 1 out.
+    "gated_point_kernel": MapperConfig(
+        resolution=0.1, filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated")
+    ),
     "gated5_scale_clamp": MapperConfig(
         resolution=0.1,
         filter=FilterConfig(size=5, filter_mode="gated"),
@@ -106,9 +111,12 @@ def test_compiled_and_numpy_maps_are_bit_identical(name):
     for layer, array in fast.grid.layers.items():
         assert array.tobytes() == reference.grid[layer].tobytes(), layer
     assert fast.observed.sum() > 10_000 and np.abs(fast.raw).max() >= 3.5  # cells seen many times
-    assert (
-        fast.filtered_known.sum() > fast.observed.sum() if config.filter_enabled else not fast.filtered.any()
-    )
+    if not config.filter_enabled:
+        assert not fast.filtered.any()
+    elif fast.radius:  # F is known a kernel radius beyond the observed cells
+        assert fast.filtered_known.sum() > fast.observed.sum()
+    else:
+        assert np.array_equal(fast.filtered_known, fast.observed)
 
 
 def test_without_the_filter_only_the_raw_map_is_kept():
@@ -129,6 +137,8 @@ def test_without_the_filter_only_the_raw_map_is_kept():
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 240), st.integers(0, 70)), max_size=12))
+@example([(0, 63), (127, 0), (200, 40)])  # a whole word, a run ending at a word's last bit
+@example([(240, 70), (64, 63)])  # up to bit 310, and one word exactly
 def test_row_bitmaps_mark_and_find_the_runs_of_columns(ranges):
     """The target-column bitmaps of the filter: ranges set across word boundaries, and the
     runs found by _next_bit are exactly the union of the ranges."""
