@@ -122,31 +122,32 @@ class BagReader:
 
     def message_count(self, topics: Iterable[str] | None = None) -> int:
         """Messages on ``topics`` (all topics if None), from the bag's index."""
-        wanted = None if topics is None else set(topics)
-        return sum(c.msgcount for c in self._reader.connections if wanted is None or c.topic in wanted)
+        return sum(c.msgcount for c in self._connections(topics))
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """Messages on ``topics`` (all if None) in log-time order; raises BagError."""
-        wanted = None if topics is None else set(topics)
-        connections = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
-        if not connections:
-            return
-        try:
-            for connection, log_time, raw in self._reader.messages(connections=connections):
-                message = self._reader.deserialize(raw, connection.msgtype)
-                yield BagMessage(connection.topic, connection.msgtype, int(log_time), message)
-        except _READ_ERRORS as error:
-            raise BagError(f"cannot read bag {self.path}: {_one_line(error)}") from None
+        for connection, log_time, message in self._records(topics, decode=True):
+            yield BagMessage(connection.topic, connection.msgtype, log_time, message)
 
     def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time ns, serialised CDR bytes) in log-time order; raises BagError."""
+        for connection, log_time, raw in self._records(topics, decode=False):
+            yield connection.topic, log_time, raw
+
+    def _connections(self, topics: Iterable[str] | None) -> list[Any]:
         wanted = None if topics is None else set(topics)
-        connections = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
+        return [c for c in self._reader.connections if wanted is None or c.topic in wanted]
+
+    def _records(self, topics: Iterable[str] | None, decode: bool) -> Iterator[tuple[Any, int, Any]]:
+        """(connection, log time ns, the message or its CDR bytes) on ``topics``; read and
+        decode errors become BagError."""
+        connections = self._connections(topics)
         if not connections:
             return
         try:
             for connection, log_time, raw in self._reader.messages(connections=connections):
-                yield connection.topic, int(log_time), bytes(raw)
+                payload = self._reader.deserialize(raw, connection.msgtype) if decode else bytes(raw)
+                yield connection, int(log_time), payload
         except _READ_ERRORS as error:
             raise BagError(f"cannot read bag {self.path}: {_one_line(error)}") from None
 

@@ -5,11 +5,8 @@ unusable parameters or params files exit 2 with one line on stderr.
 
 from __future__ import annotations
 
-import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,16 +32,14 @@ from dds_helpers import (
 )
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from installed import INSTALL_DIRS, installed_script
 from sensor_msgs.msg import LaserScan
 
 from mrf_occupancy_ros.map_io import occupancy_to_pixels, read_map, read_pgm
 
 pytestmark = pytest.mark.dds
 
-INSTALL_DIRS = (Path(sys.prefix) / "bin", Path(sys.prefix) / "lib" / "mrf_occupancy_ros")
-EXECUTABLE = Path(shutil.which("mrf_mapper", path=os.pathsep.join(map(str, INSTALL_DIRS))) or "mrf_mapper")
-"""The installed console script: <prefix>/bin (pip) or <prefix>/lib/<package> (setup.cfg's
-script_dir, as colcon installs it)."""
+EXECUTABLE = installed_script("mrf_mapper")
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "mrf_mapper.yaml"
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import io
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from installed import installed_script
 from mcap.reader import make_reader
 
 from mrf_occupancy_ros.bag_io import BagReader, grid_values
@@ -24,14 +24,7 @@ from mrf_occupancy_ros.sim_cli import simulate
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR = ROOT / "bags" / "corridor"
 CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
-REPLAY = next(
-    path
-    for path in (
-        Path(sys.prefix, "lib", "mrf_occupancy_ros", "mrf_replay"),
-        Path(sys.prefix, "bin", "mrf_replay"),
-    )
-    if path.is_file()
-)  # where colcon's setup.cfg puts scripts, or where pip puts them
+REPLAY = installed_script("mrf_replay")
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from installed import installed_script
 
 from mrf_occupancy_ros.bag_io import BagReader, grid_values
 from mrf_occupancy_ros.replay import main
@@ -23,14 +24,7 @@ pytestmark = pytest.mark.dds
 
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
-REPLAY = next(
-    path
-    for path in (
-        Path(sys.prefix, "lib", "mrf_occupancy_ros", "mrf_replay"),
-        Path(sys.prefix, "bin", "mrf_replay"),
-    )
-    if path.is_file()
-)  # where colcon's setup.cfg puts scripts, or where pip puts them
+REPLAY = installed_script("mrf_replay")
 
 
 def live(args: list[str], domain_id: int) -> subprocess.CompletedProcess[str]:
