@@ -1,11 +1,13 @@
 """Reading CARMEN laser logs (old-style ``FLASER`` and ``ROBOTLASER1`` lines).
 
-FLASER n r_1..r_n x y theta odom_x odom_y odom_theta ipc_timestamp hostname logger_timestamp
-    ranges in metres; (x, y, theta) is the pose of the laser in the world frame; beam i
-    points at theta - pi/2 + i * pi / (n - 1) (180 degrees, counter-clockwise).
-ROBOTLASER1 laser_type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
-    m e_1..e_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv forward_safety
-    side_safety turn_axis ipc_timestamp hostname logger_timestamp
+Line formats (fields separated by spaces):
+
+- ``FLASER n r_1..r_n x y theta odom_x odom_y odom_theta ipc_timestamp hostname
+  logger_timestamp``: ranges in metres; (x, y, theta) is the pose of the laser in the world
+  frame; beam i points at theta - pi/2 + i * pi / (n - 1) (180 degrees, counter-clockwise).
+- ``ROBOTLASER1 laser_type start_angle fov resolution max_range accuracy remission_mode n
+  r_1..r_n m e_1..e_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
+  forward_safety side_safety turn_axis ipc_timestamp hostname logger_timestamp``.
 
 Readings at the log's no-return sentinel (the largest reading in the log, e.g. 81.9 m for
 SICK lasers) or above a given threshold become +inf, as REP 117 says. Other messages are
