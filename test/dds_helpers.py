@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import (
     Point,
     Pose,
@@ -161,6 +162,12 @@ class Harness:
 
     def inbox(self, msg_type: type, topic: str, qos: QoSProfile | int = 10) -> Inbox:
         return Inbox(self.probe, msg_type, topic, qos)
+
+    def node_diagnostics(self) -> Inbox:
+        """/diagnostics, once the node has reported there (it has started)."""
+        diagnostics = self.inbox(DiagnosticArray, "/diagnostics")
+        self.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
+        return diagnostics
 
     def call(self, srv_type: type, name: str, request: Any) -> Any:
         """Call a service and return its response."""

@@ -30,7 +30,6 @@ from dds_helpers import (
     settings,
     stamp_of,
 )
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from installed import INSTALL_DIRS, installed_script
 from sensor_msgs.msg import LaserScan
@@ -107,8 +106,7 @@ def test_executable_maps_like_the_core_and_saves_on_sigterm(tmp_path: Path) -> N
     with ros_context(domain_id) as context, node as process:
         harness = Harness(context)
         try:
-            diagnostics = harness.inbox(DiagnosticArray, "/diagnostics")
-            harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
+            diagnostics = harness.node_diagnostics()
             # Frameless poses and unstamped scans (both rejected) until the node hears one,
             # then the real ones, paced: best effort into the node, so none may overflow its queue.
             pose_publisher = harness.publisher(PoseStamped, "pose")
@@ -163,8 +161,7 @@ def test_signals_shut_the_node_down_cleanly(tmp_path: Path, signal_number: int) 
     with ros_context(domain_id) as context, node as process:
         harness = Harness(context)
         try:
-            diagnostics = harness.inbox(DiagnosticArray, "/diagnostics")
-            harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
+            harness.node_diagnostics()  # the node has started
         finally:
             harness.close()
         process.send_signal(signal_number)

@@ -80,8 +80,7 @@ def counted(inbox: Any, key: str) -> int:
 def feed(harness: Harness, poses: list[Any], scans: list[Any]) -> None:
     """Every pose (in batches the node counts), then the scans, paced, until the node
     has integrated them all (checked by its diagnostics)."""
-    diagnostics = harness.inbox(DiagnosticArray, "/diagnostics")
-    harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
+    diagnostics = harness.node_diagnostics()
     integrated_before = counted(diagnostics, "scans_integrated")
     pose_publisher = harness.publisher(PoseStamped, "pose")
     # The node's pose reader is best effort: send only once both sides have matched.

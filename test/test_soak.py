@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from dds_helpers import Harness, quaternion, ros_context
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Pose, PoseStamped
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
@@ -124,8 +123,7 @@ def test_memory_and_per_scan_time_stay_flat_under_a_40_hz_stream(
     with ros_context(domain_id) as context, node as process:
         harness = Harness(context)
         try:
-            diagnostics = harness.inbox(DiagnosticArray, "/diagnostics")
-            harness.spin_until(lambda: diagnostics.messages, "the node to start", timeout=30.0)
+            diagnostics = harness.node_diagnostics()
             pose_publisher = harness.publisher(PoseStamped, "pose")
             scan_publisher = harness.publisher(LaserScan, "scan")
             harness.spin_for(1.0)  # the node's best-effort scan reader matches the writer
