@@ -29,20 +29,12 @@ import numpy as np
 
 try:
     import numba
+    from numba.cpython.unsafe.numbers import trailing_zeros  # LLVM cttz: one instruction
 except ImportError:  # the numpy reference path is used instead
     numba = None
 
 AVAILABLE = numba is not None
 _ONE = np.uint64(1)
-_DE_BRUIJN = np.uint64(0x03F79D71B4CB0A89)
-_DE_BRUIJN_SHIFT = np.uint64(58)
-_DE_BRUIJN_BITS = np.array(
-    [0, 1, 48, 2, 57, 49, 28, 3, 61, 58, 50, 42, 38, 29, 17, 4, 62, 55, 59, 36, 53, 51, 43, 22, 45, 39, 33,
-     30, 24, 18, 12, 5, 63, 47, 56, 27, 60, 41, 37, 16, 54, 35, 52, 21, 44, 32, 23, 11, 46, 26, 40, 15, 34,
-     20, 31, 10, 25, 14, 19, 9, 13, 8, 7, 6],
-    dtype=np.int64,
-)  # fmt: skip
-"""Index of the set bit of a power of two p: _DE_BRUIJN_BITS[(p * _DE_BRUIJN) >> 58]."""
 
 
 def _jit(function):
@@ -67,7 +59,7 @@ def _mark(bitmap: np.ndarray, index: int) -> bool:
 @_jit_inline
 def _lowest_bit(word: np.uint64) -> int:
     """Index of the lowest set bit of a non-zero word."""
-    return _DE_BRUIJN_BITS[((word & (~word + _ONE)) * _DE_BRUIJN) >> _DE_BRUIJN_SHIFT]
+    return trailing_zeros(word)
 
 
 @_jit
@@ -157,32 +149,80 @@ def apply_cells(
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
     v_n (*) D to F (see the module docstring). With ``trinary`` the raw values of the scan's
     cells are written, and the filtered ones within the kernel radius (of the gated map with
-    ``gated``). The filtered values are trinary ones of F in any case: with scale output the
-    caller writes them again (cell_update.apply_cells).
-    Layers are flat (row-major) views of the grid's arrays, ``grid_width`` cells a row."""
+    ``gated``; with r = 0 the caller writes those again, as it does with scale output).
+    Layers are flat (row-major) views of the grid's arrays, ``grid_width`` cells a row.
+
+    One sweep over the target rows y. Source row y + r enters: its cells are added to L and
+    their D kept dense in a ring of the 2r + 1 source rows around y (rows beyond the box
+    are zero, and adding their zero products changes no sum), with a bitmap per ring slot
+    of the target columns within r of the row's cells. The target row's cells are the
+    union of the slots' bitmaps, taken run by run."""
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
-    applied = np.empty(index.size, dtype=np.float32)
-    for y in range(height):
-        shift = (y + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - y * width  # box -> grid
-        for i in range(np.uint64(starts[y]), np.uint64(starts[y + 1])):
-            cell = np.uint64(index[i] + shift)
-            old = raw[cell]
-            if clamp:
-                new = min(max(old + delta[i], clamp_min), clamp_max)
-                applied[i] = new - old
+    size = kernel.shape[0]
+    radius = size // 2
+    stride = width + 4 * radius
+    ring = np.zeros(size * stride, dtype=np.float64)  # D of row y, column x: [(y % size) * stride + x + 2r]
+    columns = width + 2 * radius  # target columns + r
+    spans = np.zeros((size, (columns >> 6) + 1), dtype=np.uint64)  # by slot; bits past columns stay 0
+    runs = np.empty((columns // 2 + 2, 2), dtype=np.int64)  # [start, stop) of a target row's runs
+    bases = np.empty(size, dtype=np.int64)
+    for y in range(-radius, height + radius):
+        entering = y + radius  # source row y + r joins the ring, row y - r - 1 leaves it
+        slot = entering % size
+        base = slot * stride + 2 * radius
+        leaving = entering - size
+        if filter_enabled and 0 <= leaving < height:
+            for i in range(np.uint64(starts[leaving]), np.uint64(starts[leaving + 1])):
+                ring[np.uint64(base + index[i] - leaving * width)] = 0.0
+        if entering < height:
+            to_grid = (entering + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - entering * width
+            run_low, run_high = -2, -2  # the current run of consecutive source columns
+            for i in range(np.uint64(starts[entering]), np.uint64(starts[entering + 1])):
+                cell = np.uint64(index[i] + to_grid)
+                old = raw[cell]
+                if clamp:
+                    new = min(max(old + delta[i], clamp_min), clamp_max)
+                    applied = new - old
+                else:
+                    new = old + delta[i]
+                    applied = delta[i]
+                raw[cell] = new
+                observed[cell] = True
+                if trinary:
+                    raw_values[cell] = _trinary(new, occupied_above, free_below)
+                if not filter_enabled:
+                    continue
+                x = index[i] - entering * width
+                ring[np.uint64(base + x)] = applied
+                if x != run_high + 1:
+                    if run_low >= 0:
+                        _mark_range(spans[slot], run_low, run_high + 2 * radius)
+                    run_low = x
+                run_high = x
+            if run_low >= 0:
+                _mark_range(spans[slot], run_low, run_high + 2 * radius)
+        if not filter_enabled:
+            continue
+        for a in range(size):
+            bases[a] = ((y + a - radius) % size) * stride
+        shift = (y + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - radius  # column + r -> grid
+        for k in range(_target_runs(spans, (entering + 1) % size, runs)):  # the slot of row y - r
+            start, stop = runs[k, 0], runs[k, 1]
+            if size == 3:
+                _filter_run_3x3(
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
+                    occupied_above, free_below,
+                )  # fmt: skip
             else:
-                new = old + delta[i]
-                applied[i] = delta[i]
-            raw[cell] = new
-            observed[cell] = True
-            if trinary:
-                raw_values[cell] = _trinary(new, occupied_above, free_below)
-    if filter_enabled:
-        _filter_cells(
-            index, applied, starts, box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width,
-            filtered, filtered_known, filtered_values, kernel, trinary, occupied_above, free_below,
-            raw, observed, gated, confident_above, kept_floor,
-        )  # fmt: skip
+                _filter_run(
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
+                    occupied_above, free_below,
+                )  # fmt: skip
+            if trinary and gated:  # after the run's F: a gated value reads F, L and observed
+                _gate_run(
+                    start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
+                    occupied_above, free_below, confident_above, kept_floor,
+                )  # fmt: skip
 
 
 @_jit
@@ -202,21 +242,38 @@ def _kept(
     return False
 
 
-@_jit_inline
-def _next_bit(bits: np.ndarray, start: int, set_bit: bool) -> int:
-    """The first index >= ``start`` whose bit in ``bits`` is set (clear with ``set_bit``
-    False), or bits.size * 64 if there is none."""
-    word_index = start >> 6
-    if word_index >= bits.size:
-        return bits.size << 6
-    word = bits[word_index] if set_bit else ~bits[word_index]
-    word &= ~((_ONE << np.uint64(start & 63)) - _ONE)
-    while word == 0:
-        word_index += 1
-        if word_index >= bits.size:
-            return bits.size << 6
-        word = bits[word_index] if set_bit else ~bits[word_index]
-    return (word_index << 6) + _lowest_bit(word)
+@_jit
+def _target_runs(spans: np.ndarray, oldest: int, runs: np.ndarray) -> int:
+    """The runs of set bits of the OR of the slots' bitmaps (rows of ``spans``), as
+    [start, stop) in ``runs`` (k, 2), ascending; their count. Slot ``oldest`` is read for
+    the last time and cleared."""
+    count = 0
+    open_start = -1  # the start of a run that reached the previous word's last bit
+    for word_index in range(spans.shape[1]):
+        bits = spans[0, word_index]
+        for slot in range(1, spans.shape[0]):
+            bits |= spans[slot, word_index]
+        spans[oldest, word_index] = 0
+        position = word_index << 6
+        if open_start >= 0:
+            if bits == ~np.uint64(0):
+                continue
+            end = _lowest_bit(~bits)
+            runs[count, 0], runs[count, 1] = open_start, position + end
+            count += 1
+            open_start = -1
+            bits &= ~((_ONE << np.uint64(end)) - _ONE)
+        while bits:
+            low = _lowest_bit(bits)
+            filled = bits | ((_ONE << np.uint64(low)) - _ONE)
+            if filled == ~np.uint64(0):
+                open_start = position + low
+                break
+            end = _lowest_bit(~filled)
+            runs[count, 0], runs[count, 1] = position + low, position + end
+            count += 1
+            bits &= ~((_ONE << np.uint64(end)) - _ONE)
+    return count
 
 
 @_jit_inline
@@ -322,78 +379,6 @@ def _gate_run(
         ):
             value = max(value, kept_floor)
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
-
-
-@_jit
-def _filter_cells(
-    index: np.ndarray, applied: np.ndarray, starts: np.ndarray, box_x0: int, box_y0: int, width: int,
-    height: int, grid_x0: int, grid_y0: int, grid_width: int,
-    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
-    kernel: np.ndarray, trinary: bool, occupied_above: np.float32, free_below: np.float32,
-    raw: np.ndarray, observed: np.ndarray, gated: bool, confident_above: np.float32, kept_floor: np.float32,
-) -> None:  # fmt: skip
-    """F += v_n (*) D over the cells within the kernel radius of a scan cell, row by row.
-
-    The 2r + 1 source rows of D around a target row are kept dense in a ring of row
-    buffers (rows beyond the box are zero, and adding their zero products changes no sum),
-    each with a bitmap of the target columns within r of its cells; a target row's cells
-    are the union of those bitmaps, taken run by run."""
-    size = kernel.shape[0]
-    radius = size // 2
-    stride = width + 4 * radius
-    ring = np.zeros(size * stride, dtype=np.float64)  # D of row y, column x: [(y % size) * stride + x + 2r]
-    columns = width + 2 * radius  # target columns + r
-    spans = np.zeros((size, (columns >> 6) + 1), dtype=np.uint64)  # by slot; bits past columns stay 0
-    union = np.empty(spans.shape[1], dtype=np.uint64)
-    bases = np.empty(size, dtype=np.int64)
-    for y in range(-radius, height + radius):
-        entering = y + radius  # source row y + r joins the ring, row y - r - 1 leaves it
-        slot = entering % size
-        base = slot * stride + 2 * radius
-        leaving = entering - size
-        if 0 <= leaving < height:
-            for i in range(np.uint64(starts[leaving]), np.uint64(starts[leaving + 1])):
-                ring[np.uint64(base + index[i] - leaving * width)] = 0.0
-            spans[slot, :] = 0
-        if entering < height:
-            run_low, run_high = -2, -2  # the current run of consecutive source columns
-            for i in range(np.uint64(starts[entering]), np.uint64(starts[entering + 1])):
-                x = index[i] - entering * width
-                ring[np.uint64(base + x)] = applied[i]
-                if x != run_high + 1:
-                    if run_low >= 0:
-                        _mark_range(spans[slot], run_low, run_high + 2 * radius)
-                    run_low = x
-                run_high = x
-            if run_low >= 0:
-                _mark_range(spans[slot], run_low, run_high + 2 * radius)
-        for w in range(union.size):
-            bits = spans[0, w]
-            for k in range(1, size):
-                bits |= spans[k, w]
-            union[w] = bits
-        for a in range(size):
-            bases[a] = ((y + a - radius) % size) * stride
-        shift = (y + box_y0 - grid_y0) * grid_width + box_x0 - grid_x0 - radius  # column + r -> grid
-        start = _next_bit(union, 0, True)
-        while start < columns:
-            stop = _next_bit(union, start, False)
-            if size == 3:
-                _filter_run_3x3(
-                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
-                    occupied_above, free_below,
-                )  # fmt: skip
-            else:
-                _filter_run(
-                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
-                    occupied_above, free_below,
-                )  # fmt: skip
-            if trinary and gated:  # after the run's F: a gated value reads F, L and observed
-                _gate_run(
-                    start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
-                    occupied_above, free_below, confident_above, kept_floor,
-                )  # fmt: skip
-            start = _next_bit(union, stop, True)
 
 
 @_jit

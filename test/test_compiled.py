@@ -136,22 +136,24 @@ def test_without_the_filter_only_the_raw_map_is_kept():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 240), st.integers(0, 70)), max_size=12))
-@example([(0, 63), (127, 0), (200, 40)])  # a whole word, a run ending at a word's last bit
-@example([(240, 70), (64, 63)])  # up to bit 310, and one word exactly
+@given(st.lists(st.tuples(st.integers(0, 2), st.integers(0, 240), st.integers(0, 70)), max_size=12))
+@example([(0, 0, 63), (1, 127, 0), (2, 200, 40)])  # a whole word, a run ending at a word's last bit
+@example([(2, 240, 70), (0, 64, 63), (1, 128, 63)])  # up to bit 310; runs joined across words
 def test_row_bitmaps_mark_and_find_the_runs_of_columns(ranges):
-    """The target-column bitmaps of the filter: ranges set across word boundaries, and the
-    runs found by _next_bit are exactly the union of the ranges."""
-    bits = np.zeros(5, dtype=np.uint64)  # 320 columns, the last bits always clear
+    """The target-column bitmaps of the filter: ranges set in three ring slots across word
+    boundaries; the runs _target_runs finds are exactly the union of the ranges, ascending,
+    and the oldest slot is cleared."""
+    spans = np.zeros((3, 5), dtype=np.uint64)  # 320 columns, the last bits always clear
     expected = np.zeros(320, dtype=bool)
-    for low, length in ranges:
-        compiled._mark_range(bits, low, low + length)
+    for slot, low, length in ranges:
+        compiled._mark_range(spans[slot], low, low + length)
         expected[low : low + length + 1] = True
-    found = np.zeros(320, dtype=bool)
-    start = compiled._next_bit(bits, 0, True)
-    while start < 320:
-        stop = compiled._next_bit(bits, start, False)
-        assert stop > start and not found[start:stop].any()
-        found[start:stop] = True
-        start = compiled._next_bit(bits, stop, True)
+    kept = spans[[0, 2]].copy()
+    runs = np.empty((162, 2), dtype=np.int64)
+    count = compiled._target_runs(spans, 1, runs)
+    found, previous_stop = np.zeros(320, dtype=bool), -1
+    for start, stop in runs[:count].tolist():
+        assert previous_stop < start < stop, "ascending, apart (maximal), not empty"
+        found[start:stop], previous_stop = True, stop
     np.testing.assert_array_equal(found, expected)
+    assert not spans[1].any() and np.array_equal(spans[[0, 2]], kept)
