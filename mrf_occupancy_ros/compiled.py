@@ -29,7 +29,10 @@ import numpy as np
 
 try:
     import numba
+    from llvmlite import ir
+    from numba.core import cgutils, types
     from numba.cpython.unsafe.numbers import trailing_zeros  # LLVM cttz: one instruction
+    from numba.extending import intrinsic
 except ImportError:  # the numpy reference path is used instead
     numba = None
 
@@ -44,6 +47,26 @@ def _jit(function):
 def _jit_inline(function):
     """_jit, inlined into its callers (per-cell helpers of hot loops)."""
     return numba.njit(cache=True, nogil=True, inline="always")(function) if AVAILABLE else function
+
+
+def _prefetch_intrinsic(typing_context, array, index):
+    """prefetch(array, index): ask for the cache line of array[index], to be written soon
+    (llvm.prefetch; a hint: it never faults and changes no value)."""
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        byte_pointer = ir.IntType(8).as_pointer()
+        int32 = ir.IntType(32)
+        function_type = ir.FunctionType(ir.VoidType(), [byte_pointer, int32, int32, int32])
+        function = cgutils.get_or_insert_function(builder.module, function_type, "llvm.prefetch.p0")
+        address = builder.bitcast(builder.gep(data, [args[1]], inbounds=True), byte_pointer)
+        builder.call(function, [address, int32(1), int32(3), int32(1)])  # write, keep, data cache
+        return context.get_dummy_value()
+
+    return types.void(array, index), codegen
+
+
+_prefetch = intrinsic(_prefetch_intrinsic) if AVAILABLE else None
 
 
 @_jit
@@ -198,6 +221,10 @@ def apply_cells(
                     if run_low >= 0:
                         _mark_range(spans[slot], run_low, run_high + 2 * radius)
                     run_low = x
+                    # Row y + r's targets come next sweep step: have their lines on the way.
+                    _prefetch(filtered, cell)
+                    _prefetch(filtered_known, cell)
+                    _prefetch(filtered_values, cell)
                 run_high = x
             if run_low >= 0:
                 _mark_range(spans[slot], run_low, run_high + 2 * radius)
