@@ -16,8 +16,11 @@
 A scan's cells are tracked in bitmaps over the scan box (one bit per cell), the filter's
 target columns in one bitmap row per source row, so nothing is allocated per map cell.
 The per-cell loops index with unsigned integers: numba then skips its check for negative
-(wrap-around) indices, about a third of a tight loop's instructions. Without
-numba (``AVAILABLE`` False) the numpy reference path is used.
+(wrap-around) indices, about a third of a tight loop's instructions. With the filter,
+each source row is added to L in the same pass that feeds the filter, and the cache
+lines of the targets are prefetched one row ahead (with no-return clearing, most target
+runs are a few cells on lines no other run touches). Without numba (``AVAILABLE``
+False) the numpy reference path is used.
 Compiled code is cached on disk (numba ``cache=True``); ``warm_up`` loads or compiles it.
 """
 
