@@ -18,8 +18,9 @@ target columns in one bitmap row per source row, so nothing is allocated per map
 The per-cell loops index with unsigned integers: numba then skips its check for negative
 (wrap-around) indices, about a third of a tight loop's instructions. With the filter,
 each source row is added to L in the same pass that feeds the filter, and the cache
-lines of the targets are prefetched one row ahead (with no-return clearing, most target
-runs are a few cells on lines no other run touches). Without numba (``AVAILABLE``
+lines its targets will write are prefetched as it enters (r rows ahead of the target
+row; with no-return clearing most target runs are a few cells on lines no other run
+touches). Without numba (``AVAILABLE``
 False) the numpy reference path is used.
 Compiled code is cached on disk (numba ``cache=True``); ``warm_up`` loads or compiles it.
 """
@@ -35,7 +36,7 @@ try:
     from llvmlite import ir
     from numba.core import cgutils, types
     from numba.cpython.unsafe.numbers import trailing_zeros  # LLVM cttz: one instruction
-    from numba.extending import intrinsic
+    from numba.extending import intrinsic, overload
 except ImportError:  # the numpy reference path is used instead
     numba = None
 
@@ -52,24 +53,40 @@ def _jit_inline(function):
     return numba.njit(cache=True, nogil=True, inline="always")(function) if AVAILABLE else function
 
 
-def _prefetch_intrinsic(typing_context, array, index):
-    """prefetch(array, index): ask for the cache line of array[index], to be written soon
-    (llvm.prefetch; a hint: it never faults and changes no value)."""
-
-    def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, args[0]).data
-        byte_pointer = ir.IntType(8).as_pointer()
-        int32 = ir.IntType(32)
-        function_type = ir.FunctionType(ir.VoidType(), [byte_pointer, int32, int32, int32])
-        function = cgutils.get_or_insert_function(builder.module, function_type, "llvm.prefetch.p0")
-        address = builder.bitcast(builder.gep(data, [args[1]], inbounds=True), byte_pointer)
-        builder.call(function, [address, int32(1), int32(3), int32(1)])  # write, keep, data cache
-        return context.get_dummy_value()
-
-    return types.void(array, index), codegen
+def _prefetch(array: np.ndarray, index: int) -> None:
+    """Ask for the cache line of array[index], to be written soon: llvm.prefetch when
+    compiled, nothing in plain Python. A hint: it never faults and changes no value."""
 
 
-_prefetch = intrinsic(_prefetch_intrinsic) if AVAILABLE else None
+def _lowest_bit(word: np.uint64) -> int:
+    """Index of the lowest set bit of a non-zero word (compiled: LLVM cttz, one instruction)."""
+    word = int(word)
+    return (word & -word).bit_length() - 1
+
+
+if AVAILABLE:
+
+    @intrinsic
+    def _prefetch_line(typing_context, array, index):
+        def codegen(context, builder, signature, args):
+            data = context.make_array(signature.args[0])(context, builder, args[0]).data
+            byte_pointer = ir.IntType(8).as_pointer()
+            int32 = ir.IntType(32)
+            function_type = ir.FunctionType(ir.VoidType(), [byte_pointer, int32, int32, int32])
+            function = cgutils.get_or_insert_function(builder.module, function_type, "llvm.prefetch.p0")
+            address = builder.bitcast(builder.gep(data, [args[1]], inbounds=True), byte_pointer)
+            builder.call(function, [address, int32(1), int32(3), int32(1)])  # write, keep, data cache
+            return context.get_dummy_value()
+
+        return types.void(array, index), codegen
+
+    @overload(_prefetch)
+    def _prefetch_compiled(array, index):
+        return lambda array, index: _prefetch_line(array, index)
+
+    @overload(_lowest_bit)
+    def _lowest_bit_compiled(word):
+        return lambda word: trailing_zeros(word)
 
 
 @_jit
@@ -80,12 +97,6 @@ def _mark(bitmap: np.ndarray, index: int) -> bool:
         return False
     bitmap[word] |= bit
     return True
-
-
-@_jit_inline
-def _lowest_bit(word: np.uint64) -> int:
-    """Index of the lowest set bit of a non-zero word."""
-    return trailing_zeros(word)
 
 
 @_jit
@@ -224,7 +235,7 @@ def apply_cells(
                     if run_low >= 0:
                         _mark_range(spans[slot], run_low, run_high + 2 * radius)
                     run_low = x
-                    # Row y + r's targets come next sweep step: have their lines on the way.
+                    # Row y + r's targets are written r sweep steps on: have the lines on the way.
                     _prefetch(filtered, cell)
                     _prefetch(filtered_known, cell)
                     _prefetch(filtered_values, cell)
@@ -276,7 +287,8 @@ def _kept(
 def _target_runs(spans: np.ndarray, oldest: int, runs: np.ndarray) -> int:
     """The runs of set bits of the OR of the slots' bitmaps (rows of ``spans``), as
     [start, stop) in ``runs`` (k, 2), ascending; their count. Slot ``oldest`` is read for
-    the last time and cleared."""
+    the last time and cleared. The last word's top bit must be clear (the bitmaps have a
+    word to spare), so every run ends."""
     count = 0
     open_start = -1  # the start of a run that reached the previous word's last bit
     for word_index in range(spans.shape[1]):

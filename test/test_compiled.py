@@ -1,7 +1,12 @@
 """The compiled (numba) hot path does bit for bit what the numpy reference does: the same
 cells as raycast.traverse / rasterize, and the same maps from the same scans."""
 
+import hashlib
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -157,3 +162,26 @@ def test_row_bitmaps_mark_and_find_the_runs_of_columns(ranges):
         found[start:stop], previous_stop = True, stop
     np.testing.assert_array_equal(found, expected)
     assert not spans[1].any() and np.array_equal(spans[[0, 2]], kept)
+
+
+def test_the_kernels_also_run_as_plain_python():
+    """NUMBA_DISABLE_JIT=1 (numba's debugging mode) runs the same kernels as Python: the
+    intrinsics have plain-Python twins, and the maps are the compiled ones."""
+    script = (
+        "import hashlib, sys; sys.path.insert(0, sys.argv[1]); import test_compiled as t\n"
+        "from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper\n"
+        "mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=t.FilterConfig(filter_mode='gated')))\n"
+        "for scan, pose in t.hokuyo_like(3, 3, True): mapper.insert_scan(scan, pose)\n"
+        "print(hashlib.sha256(b''.join(a.tobytes() for a in mapper.grid.layers.values())).hexdigest())\n"
+    )
+    environment = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    here = str(Path(__file__).parent)
+    plain = subprocess.run(
+        [sys.executable, "-c", script, here], env=environment, capture_output=True, text=True, timeout=300
+    )
+    assert plain.returncode == 0, plain.stderr
+    compiled_mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")))
+    for scan, pose in hokuyo_like(3, 3, True):
+        compiled_mapper.insert_scan(scan, pose)
+    layers = b"".join(array.tobytes() for array in compiled_mapper.grid.layers.values())
+    assert plain.stdout.strip() == hashlib.sha256(layers).hexdigest()
