@@ -23,6 +23,9 @@ row; with no-return clearing most target runs are a few cells on lines no other 
 touches). Without numba (``AVAILABLE``
 False) the numpy reference path is used.
 Compiled code is cached on disk (numba ``cache=True``); ``warm_up`` loads or compiles it.
+Every kernel and helper lives in this one module on purpose: numba invalidates a cached
+function when its own source file changes, not when a helper in another module does, so
+a split would let an edited helper leave stale machine code behind.
 """
 
 from __future__ import annotations
