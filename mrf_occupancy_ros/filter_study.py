@@ -3,14 +3,16 @@ on the simulated worlds (the replay metrics against ground truth) and on the rea
 logs (end-point consistency), over a range of n_v and sigma^2. Writes the results part of
 docs/filtering.md (between its RESULTS markers) and docs/filtering/filter_study.json.
 
-    python -m mrf_occupancy_ros.filter_study [--docs DIR] [--datasets DIR] [--repeats N]
+    python -m mrf_occupancy_ros.filter_study [--docs DIR] [--datasets DIR] [--repeats N] [--seeds N]
 
 Headline variants are mapped online, scan by scan, exactly as the node maps (the filter
 mode set as a parameter), and their per-scan cost is the median integration time of the
 replay, taken in alternating runs of this one process. The sweep rows are computed in
 batch from the same raw map (F = v_n (*) L, the gated map from L and F): they differ from
 an online run only by the float rounding of F, and the table says how many cells of the
-headline maps the two ways disagree on.
+headline maps the two ways disagree on. With ``--seeds N`` (default 10) each world is also
+simulated N times (mrf_sim seeds 1 to N; seed 1 is the bundled bag) and mapped in batch, so
+the report says how often the gated mode's targets hold, not only on the bundled run.
 """
 
 from __future__ import annotations
@@ -34,10 +36,12 @@ from .conversions import occupancy_values, probability
 from .filter_modes import gate_thresholds, published_log_odds
 from .filtering import dilate_known, filter_map
 from .mapper import FilterConfig, OnlineMapper
-from .metrics import align, map_metrics, visibility
+from .metrics import Visibility, align, map_metrics, visibility
 from .params import ParamsError, Value, load_params_file
 from .real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, REPO, consistency, log_endpoints
 from .replay import bundled_bag
+from .sim_cli import simulate
+from .worlds import World
 
 WORLDS = ("corridor", "office")
 BEGIN, END = "<!-- RESULTS BEGIN (python -m mrf_occupancy_ros.filter_study) -->", "<!-- RESULTS END -->"
@@ -140,6 +144,15 @@ def disagreements(online: OnlineMapper, variant: Variant) -> int:
     return int(np.count_nonzero(online.filtered_values != batch_layers(online, variant)[0]))
 
 
+def world_metrics(
+    truth: World, seen: Visibility, source: OnlineMapper, grid_values: np.ndarray, log_odds: np.ndarray
+) -> dict[str, float]:
+    """Metrics (against ``truth``) of layers of ``source``'s grid: values and their log-odds."""
+    aligned = align(grid_values, source.origin, source.resolution, truth, -1)
+    p = align(probability(log_odds), source.origin, source.resolution, truth, 0.5)
+    return map_metrics(aligned, p, truth, seen).as_dict()
+
+
 def simulated_world(name: str, repeats: int) -> dict[str, Any]:
     """Metrics of the raw map, every sweep variant and the online headline maps of one world."""
     bag, params_path = bundled_bag(name)
@@ -153,23 +166,63 @@ def simulated_world(name: str, repeats: int) -> dict[str, Any]:
     base: MappingResult = map_bags([plan], values)
     assert base.truth is not None
     truth, seen, mapper = base.truth, visibility(base.truth, base.views), base.mapper
-
-    def metrics(source: OnlineMapper, grid_values: np.ndarray, log_odds: np.ndarray) -> dict[str, float]:
-        """Metrics of layers of ``source``'s grid."""
-        aligned = align(grid_values, source.origin, source.resolution, truth, -1)
-        p = align(probability(log_odds), source.origin, source.resolution, truth, 0.5)
-        return map_metrics(aligned, p, truth, seen).as_dict()
-
     headline = map_headline(run, repeats)
     return {
-        "raw": metrics(mapper, mapper.raw_values, mapper.raw),
-        "sweep": {variant.label: metrics(mapper, *batch_layers(mapper, variant)) for variant in SWEEP},
+        "raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw),
+        "sweep": {
+            variant.label: world_metrics(truth, seen, mapper, *batch_layers(mapper, variant))
+            for variant in SWEEP
+        },
         "online": {
-            variant.label: metrics(online, online.filtered_values, online.published_log_odds())
+            variant.label: world_metrics(
+                truth, seen, online, online.filtered_values, online.published_log_odds()
+            )
             | {"scan_ms": headline.scan_ms[variant], "batch_disagreements": disagreements(online, variant)}
             for variant, online in headline.maps.items()
         },
     }
+
+
+def seed_runs(name: str, seeds: int, workdir: Path) -> list[dict[str, dict[str, float]]]:
+    """Metrics of the raw map, the paper's filter and the gated mode (batch) of world ``name``
+    simulated with mrf_sim's seeds 1 to ``seeds`` (seed 1 is the bundled bag), each mapped
+    with the bundled bag's parameters."""
+    values = load_params_file(bundled_bag(name)[1])
+    runs = []
+    for seed in range(1, seeds + 1):
+        bag = workdir / f"{name}-{seed}"
+        simulate(name, bag, seed=seed)
+        result = map_bags([plan_bag(bag, "/scan", None, "/ground_truth")], values)
+        assert result.truth is not None
+        truth, seen, mapper = result.truth, visibility(result.truth, result.views), result.mapper
+        run = {"raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw)}
+        for variant in (PAPER, GATED):
+            run[variant.label] = world_metrics(truth, seen, mapper, *batch_layers(mapper, variant))
+        runs.append(run)
+    return runs
+
+
+def seed_markdown(name: str, runs: list[dict[str, dict[str, float]]]) -> list[str]:
+    """The means over seeds, and on how many seeds the gated mode meets each quality target."""
+    labels = ("raw", PAPER.label, GATED.label)
+    rows = [
+        [label, *(f"{np.mean([run[label][key] for run in runs]):{spec}}" for key, _, spec in SIM_COLUMNS)]
+        for label in labels
+    ]
+    gated = [(run[GATED.label], run[PAPER.label], run["raw"]) for run in runs]
+    held = (
+        sum(g["wall_recall"] >= r["wall_recall"] for g, _, r in gated),
+        sum(g["speckle_rate"] <= 1.5 * p["speckle_rate"] for g, p, _ in gated),
+        sum(g["brier"] <= p["brier"] for g, p, _ in gated),
+    )
+    return [
+        "",
+        f"**{name}**, {len(runs)} runs of mrf_sim (seeds 1-{len(runs)}; seed 1 is the bundled bag), batch "
+        f"maps, means over the runs. The gated mode's wall recall ≥ raw in {held[0]}, speckle ≤ 1.5 × "
+        f"paper in {held[1]} and Brier ≤ paper in {held[2]} of the {len(runs)} runs.",
+        "",
+        *_table(["map", *(label for _, label, _ in SIM_COLUMNS)], rows),
+    ]
 
 
 def real_log(path: Path, values: dict[str, Value], workdir: Path) -> dict[str, Any]:
@@ -237,8 +290,10 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     ]
 
 
-def results_markdown(worlds: dict[str, Any], logs: dict[str, Any], repeats: int) -> str:
-    """The RESULTS part of docs/filtering.md."""
+def results_markdown(
+    worlds: dict[str, Any], logs: dict[str, Any], repeats: int, seeds: dict[str, list[Any]] | None = None
+) -> str:
+    """The RESULTS part of docs/filtering.md (``seeds``: seed_runs by world)."""
     met = targets(worlds, logs)
     lines = [
         f"Targets of the gated mode (paper kernel n_v = 3, σ² = 0.25), {sum(row[-1] for row in met)} of "
@@ -276,6 +331,8 @@ def results_markdown(worlds: dict[str, Any], logs: dict[str, Any], repeats: int)
                 [name, *(f"{r['endpoints_on_occupied']:.3f} ({r['occupied_cells']})" for r in results)]
             )
         lines += _table(["log", *labels], rows)
+    for name, runs in (seeds or {}).items():
+        lines += seed_markdown(name, runs)
     lines += ["", "Sweep (batch from the same raw maps):", ""]
     header = ["filter"] + [
         f"{name} {label}" for name in worlds for label in ("speckle", "wall recall", "Brier")
@@ -310,20 +367,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", type=Path, default=REPO / "docs", help="folder of filtering.md")
     parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs (*/*.log.gz)")
     parser.add_argument("--repeats", type=int, default=5, help="alternating timed runs per headline map")
+    parser.add_argument("--seeds", type=int, default=10, help="simulated runs per world (0: none)")
     args = parser.parse_args(argv)
     try:
         worlds = {name: simulated_world(name, args.repeats) for name in WORLDS}
         values = load_params_file(DEFAULT_PARAMS)
         logs = {}
         with tempfile.TemporaryDirectory() as workdir:
+            seeds = {name: seed_runs(name, args.seeds, Path(workdir)) for name in WORLDS if args.seeds > 0}
             for path in sorted(args.datasets.glob("*/*.log.gz")):
                 logs[path.parent.name] = real_log(path, values, Path(workdir))
                 print(f"filter_study: {path.parent.name} done", file=sys.stderr)
-        results = results_markdown(worlds, logs, args.repeats)
+        results = results_markdown(worlds, logs, args.repeats, seeds)
         write_results(args.docs / "filtering.md", results)
         out = args.docs / "filtering" / "filter_study.json"
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"worlds": worlds, "logs": logs}, indent=1, ensure_ascii=False) + "\n")
+        out.write_text(
+            json.dumps({"worlds": worlds, "logs": logs, "seeds": seeds}, indent=1, ensure_ascii=False) + "\n"
+        )
     except (ReplayError, BagError, CarmenError, ParamsError, ValueError, OSError) as error:
         print(f"filter_study: {error}", file=sys.stderr)
         return 2

@@ -17,6 +17,8 @@ from mrf_occupancy_ros.filter_study import (
     GATED,
     HEADLINE,
     PAPER,
+    seed_markdown,
+    seed_runs,
     simulated_world,
     targets,
     write_results,
@@ -155,7 +157,24 @@ def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
     assert document.read_text() == f"# Title\n\n{BEGIN}\nnew\n{END}\nafter\n"
 
 
-def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor():
+def test_the_seed_study_counts_the_runs_where_each_target_holds():
+    def metrics(wall: float, speckle: float, brier: float) -> dict[str, float]:
+        return {"speckle_rate": speckle, "false_occupied_rate": 0.0, "free_recall": 0.9, "wall_recall": wall,
+                "wall_recall_1cell": wall, "brier": brier}  # fmt: skip
+
+    raw = metrics(0.5, 0.01, 0.2)
+    runs = [  # the gated mode meets wall and speckle in the first run, only Brier in the second
+        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.10), GATED.label: metrics(0.6, 0.0, 0.12)},
+        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.12), GATED.label: metrics(0.4, 0.01, 0.11)},
+    ]
+    lines = seed_markdown("w", runs)
+    counts = "wall recall ≥ raw in 1, speckle ≤ 1.5 × paper in 1 and Brier ≤ paper in 1 of the 2 runs"
+    assert counts in lines[1]
+    gated_row = next(line for line in lines if line.startswith(f"| {GATED.label} |"))
+    assert gated_row.split(" | ")[1:] == ["0.50%", "0.00%", "90.0%", "50.0%", "50.0%", "0.1150 |"]
+
+
+def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor(tmp_path):
     """The headline maps, mapped online with the mode as a parameter, score as the batch
     rows of the same variants (they differ by the float rounding of F only), and the gated
     mode keeps at least the raw map's walls while the paper's filter loses most."""
@@ -168,3 +187,6 @@ def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor():
     raw, paper, gated = world["raw"], world["online"][PAPER.label], world["online"][GATED.label]
     assert paper["wall_recall"] < 0.5 * raw["wall_recall"] <= gated["wall_recall"]
     assert gated["brier"] < raw["brier"] and gated["scan_ms"] > 0.0
+    [seed_one] = seed_runs("corridor", 1, tmp_path)  # simulated again: seed 1 is the bundled bag
+    assert seed_one["raw"] == raw
+    assert seed_one[GATED.label] == world["sweep"][GATED.label]
