@@ -71,6 +71,8 @@ if AVAILABLE:
 
     @intrinsic
     def _prefetch_line(typing_context, array, index):
+        """llvm.prefetch of the address of array[index] (C-contiguous 1-D arrays only)."""
+
         def codegen(context, builder, signature, args):
             data = context.make_array(signature.args[0])(context, builder, args[0]).data
             byte_pointer = ir.IntType(8).as_pointer()
