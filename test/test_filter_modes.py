@@ -131,16 +131,18 @@ def test_switching_the_mode_live_keeps_f_and_changes_only_the_values():
     assert mapper.filtered_values.tobytes() == linear_values.tobytes()
 
 
-def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
-    def world(wall: float, speckle: float, brier: float, ms: float) -> dict:
-        m = {"speckle_rate": speckle, "false_occupied_rate": 0.0, "free_recall": 0.9, "wall_recall": wall,
-             "wall_recall_1cell": wall, "brier": brier, "scan_ms": ms, "batch_disagreements": 0}  # fmt: skip
-        return m
+def metrics(wall: float, speckle: float, brier: float, ms: float | None = None) -> dict[str, float]:
+    """Replay metrics of one map as the study stores them (with ``ms``: an online map's)."""
+    row = {"speckle_rate": speckle, "false_occupied_rate": 0.0, "free_recall": 0.9, "wall_recall": wall,
+           "wall_recall_1cell": wall, "brier": brier}  # fmt: skip
+    return row if ms is None else row | {"scan_ms": ms, "batch_disagreements": 0}
 
+
+def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
     worlds = {
         "w": {
-            "raw": world(0.5, 0.01, 0.2, 0.0),
-            "online": {PAPER.label: world(0.1, 0.0, 0.1, 1.0), GATED.label: world(0.6, 0.0, 0.12, 1.5)},
+            "raw": metrics(0.5, 0.01, 0.2, 0.0),
+            "online": {PAPER.label: metrics(0.1, 0.0, 0.1, 1.0), GATED.label: metrics(0.6, 0.0, 0.12, 1.5)},
             "sweep": {},
         }
     }
@@ -158,10 +160,6 @@ def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
 
 
 def test_the_seed_study_counts_the_runs_where_each_target_holds():
-    def metrics(wall: float, speckle: float, brier: float) -> dict[str, float]:
-        return {"speckle_rate": speckle, "false_occupied_rate": 0.0, "free_recall": 0.9, "wall_recall": wall,
-                "wall_recall_1cell": wall, "brier": brier}  # fmt: skip
-
     raw = metrics(0.5, 0.01, 0.2)
     runs = [  # the gated mode meets wall and speckle in the first run, only Brier in the second
         {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.10), GATED.label: metrics(0.6, 0.0, 0.12)},
