@@ -62,9 +62,10 @@ class UpdateRule:
             *gate_thresholds(self.occupied_thresh, self.l_occ),
         )  # fmt: skip
 
-    def values(self, log_odds_values: np.ndarray) -> np.ndarray:
-        """OccupancyGrid values of known cells (conversions.occupancy_values)."""
-        known = np.ones(log_odds_values.shape, dtype=bool)
+    def values(self, log_odds_values: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
+        """OccupancyGrid values (conversions.occupancy_values); every cell known by default."""
+        if known is None:
+            known = np.ones(log_odds_values.shape, dtype=bool)
         return occupancy_values(
             log_odds_values, known, self.output_mode, self.occupied_thresh, self.free_thresh
         )
@@ -123,7 +124,8 @@ def _refresh_filtered_values(
     """filtered_values at the cells of ``targets`` (their delta unused) from the layers."""
     flat = grid_index(targets, grid_box)
     published = rule.published(layers, grid_box.x1 - grid_box.x0, flat)
-    _flat(layers["filtered_values"])[flat] = rule.values(published)
+    # Beyond the kernel radius (the gate's margin when r = 0) a target may be unknown.
+    _flat(layers["filtered_values"])[flat] = rule.values(published, _flat(layers["filtered_known"])[flat])
 
 
 def apply_cells_numpy(

@@ -90,6 +90,12 @@ CONFIGS = {
     "gated_point_kernel": MapperConfig(
         resolution=0.1, filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated")
     ),
+    # The same in scale mode, where an unknown cell in that margin must read -1, not 50.
+    "gated_point_kernel_scale": MapperConfig(
+        resolution=0.1,
+        filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated"),
+        output=OutputConfig(mode="scale"),
+    ),
 }
 
 
@@ -100,7 +106,7 @@ def test_the_online_map_is_the_gate_of_the_online_layers(name: str, use_compiled
     config = CONFIGS[name]
     mapper = OnlineMapper(config)
     mapper.use_compiled = use_compiled and mapper.use_compiled
-    assert name != "gated_point_kernel" or mapper.kernel.shape == (1, 1)
+    assert not name.startswith("gated_point_kernel") or mapper.kernel.shape == (1, 1)
     for scan, pose in hokuyo_like(3, 40, False):
         mapper.insert_scan(scan, pose)
     out = config.output
