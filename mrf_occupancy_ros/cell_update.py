@@ -27,7 +27,7 @@ import numpy as np
 
 from . import compiled
 from .conversions import log_odds, occupancy_values
-from .filter_modes import gate_thresholds, published_at, value_radius
+from .filter_modes import GateThresholds, gate_thresholds, published_at, value_radius
 from .grid import CellBox
 from .sensor_model import ScanCells
 
@@ -51,6 +51,11 @@ class UpdateRule:
     l_occ: float = log_odds(0.9)
 
     @property
+    def gate(self) -> GateThresholds:
+        """The gated mode's bounds (filter_modes)."""
+        return gate_thresholds(self.occupied_thresh, self.l_occ, self.clamp[0] if self.clamp else None)
+
+    @property
     def value_radius(self) -> int:
         return value_radius(self.filter_mode, self.kernel.shape[0] // 2)
 
@@ -59,7 +64,7 @@ class UpdateRule:
         names = ("raw", "filtered", "observed")
         return published_at(
             self.filter_mode, cells, *(_flat(layers[name]) for name in names), width,
-            *gate_thresholds(self.occupied_thresh, self.l_occ),
+            self.gate,
         )  # fmt: skip
 
     def values(self, log_odds_values: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
@@ -99,14 +104,14 @@ def apply_cells(
     box, kernel = cells.box, rule.kernel
     trinary = rule.output_mode == "trinary"
     clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
-    occupied_above, confident_above, kept_floor = gate_thresholds(rule.occupied_thresh, rule.l_occ)
+    gate = rule.gate
     compiled.apply_cells(
         cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
         grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
         *(_flat(layers[name]) for name in FLAT_LAYERS),
         kernel, rule.filter_enabled, rule.clamp is not None, np.float32(clamp_min), np.float32(clamp_max),
-        trinary, occupied_above, np.float32(log_odds(rule.free_thresh)),
-        rule.filter_mode == "gated", confident_above, kept_floor,
+        trinary, gate.occupied_above, np.float32(log_odds(rule.free_thresh)),
+        rule.filter_mode == "gated", gate.confident_above, gate.seen_free_below, gate.kept_floor,
     )  # fmt: skip
     if not trinary:
         flat = grid_index(cells, grid_box)

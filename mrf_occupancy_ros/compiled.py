@@ -186,7 +186,7 @@ def apply_cells(
     filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
     kernel: np.ndarray, filter_enabled: bool, clamp: bool, clamp_min: np.float32, clamp_max: np.float32,
     trinary: bool, occupied_above: np.float32, free_below: np.float32,
-    gated: bool, confident_above: np.float32, kept_floor: np.float32,
+    gated: bool, confident_above: np.float32, seen_free_below: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
     v_n (*) D to F (see the module docstring). With ``trinary`` the raw values of the scan's
@@ -267,24 +267,38 @@ def apply_cells(
             if trinary and gated:  # after the run's F: a gated value reads F, L and observed
                 _gate_run(
                     start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
-                    occupied_above, free_below, confident_above, kept_floor,
+                    occupied_above, free_below, confident_above, seen_free_below, kept_floor,
                 )  # fmt: skip
 
 
 @_jit
 def _kept(
     raw: np.ndarray, observed: np.ndarray, cell: int, grid_width: int,
-    occupied_above: np.float32, confident_above: np.float32,
+    occupied_above: np.float32, confident_above: np.float32, seen_free_below: np.float32,
 ) -> bool:  # fmt: skip
     """Whether a cell the raw map calls occupied is kept by the gated mode (filter_modes):
-    it is confident, or an observed 8-neighbour is raw-occupied too."""
+    it or an 8-neighbour is confident, or a neighbour is raw-occupied and the cell continues
+    a line: on one of the four lines through it (filter_modes.LINE_OFFSETS, written out for
+    numba's cache) neither neighbour is seen free."""
     if raw[cell] > confident_above:
         return True
+    supported = False
     for dy in range(-1, 2):
         for dx in range(-1, 2):
             neighbour = np.uint64(cell + dy * grid_width + dx)
             if (dy or dx) and observed[neighbour] and raw[neighbour] > occupied_above:
-                return True
+                if raw[neighbour] > confident_above:
+                    return True
+                supported = True
+    if not supported:
+        return False
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        step = dy * grid_width + dx
+        ahead, behind = np.uint64(cell + step), np.uint64(cell - step)
+        if (not observed[ahead] or raw[ahead] >= seen_free_below) and (
+            not observed[behind] or raw[behind] >= seen_free_below
+        ):
+            return True
     return False
 
 
@@ -413,7 +427,7 @@ def _filter_run(
 def _gate_run(
     first: int, stop: int, raw: np.ndarray, observed: np.ndarray, filtered: np.ndarray,
     filtered_values: np.ndarray, grid_width: int, occupied_above: np.float32, free_below: np.float32,
-    confident_above: np.float32, kept_floor: np.float32,
+    confident_above: np.float32, seen_free_below: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
     """The trinary values of the gated map (max(F, t+) at kept cells, else F) at grid cells
     ``first`` to ``stop`` - 1, the float32 comparisons of filter_modes.published_at."""
@@ -422,7 +436,7 @@ def _gate_run(
         if (
             observed[cell]
             and raw[cell] > occupied_above
-            and _kept(raw, observed, cell, grid_width, occupied_above, confident_above)
+            and _kept(raw, observed, cell, grid_width, occupied_above, confident_above, seen_free_below)
         ):
             value = max(value, kept_floor)
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
@@ -458,6 +472,6 @@ def warm_up() -> None:
     apply_cells(
         index, delta, 0, 0, 3, 2, -1, -1, 5,
         layer32, flags, values, layer32.copy(), flags.copy(), values.copy(),
-        kernel, True, False, -one, one, True, one, -one, True, one, one,
+        kernel, True, False, -one, one, True, one, -one, True, one, -one, one,
     )  # fmt: skip
     dilated_cells(index, 3, 2, 1)

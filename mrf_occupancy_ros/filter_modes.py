@@ -3,42 +3,61 @@
 - ``linear`` (the paper): G = F = v_n (*) L (eq. 17, updated per scan by eq. 19).
 - ``gated``: the linear filter, except that a *kept* cell stays occupied: G_i = max(F_i, t+)
   for i in K, G_i = F_i elsewhere, where t+ is the least float32 log-odds above t_occ (the
-  smallest change to F that keeps the cell's raw classification), with
+  smallest change to F that keeps the cell's raw classification). With O the observed cells
+  with L > t_occ (the raw map calls them occupied), C those of O with L > (1 + m) l_occ
+  (confident: hit in at least two scans, net) and N_8 the 8 neighbours,
 
-      K = { i : i observed, L_i > t_occ, and (L_i > (1 + CONFIDENCE_MARGIN) l_occ, or some
-                8-neighbour j is observed with L_j > t_occ) }
+      K = { i in O : i in C, or some j in N_8(i) is in C, or
+                     (some j in N_8(i) is in O, and i continues a line) }
 
-  t_occ = logit(occupied_thresh) (the raw map calls the cell occupied) and l_occ =
-  logit(p_hit), the most one hit can add: L_i > l_occ means the cell was hit in at least
-  two scans (confident), and a raw-occupied neighbour means the hit is part of a
-  structure (supported). An isolated cell the raw map holds as occupied on the strength
-  of one hit is what the paper's filter is for, and it gets F there; a wall, even one
-  cell thick, stays occupied. Kept cells get the threshold, not L: where F already says
-  occupied it is kept as it is, and elsewhere the probability is the least that a planner
-  reads as occupied, which (docs/filtering.md) scores better against ground truth than L
-  because some kept cells are noise next to walls. The margin keeps a net single hit (two
-  hits and a miss at p = 0.9 / 0.1) from passing as confident by rounding.
+  where i *continues a line* if, on one of the four lines through it (row, column, the two
+  diagonals), neither neighbour is *seen free*: observed with L < -(1 + m) l_occ, the
+  misses outweighing more than one hit (with L clamped above that: L at the clamp floor).
+  t_occ = logit(occupied_thresh), l_occ = logit(p_hit), the most one hit adds; the margin
+  m keeps a net single hit (two hits and a miss at p = 0.9 / 0.1) from passing as
+  confident by rounding.
+
+  So a weak hit is kept where it is part of a structure: it touches a surface hit
+  repeatedly, or it touches another hit and the structure can go on through it. A wall's
+  cells, even one cell thick and seen from both sides, have wall on both sides along the
+  wall; a noise hit standing in front of a wall, in the free space it was seen across, has
+  a seen-free cell at one end of every line through it. An isolated hit touches nothing:
+  it is what the paper's filter is for, and gets F. Kept cells get the threshold, not L:
+  where F already says occupied it is kept as it is, and elsewhere the probability is the
+  least that a planner reads as occupied (docs/filtering.md).
 
 G is a function of the accumulated layers alone (no extra layer, no history), so a batch
 recomputation equals the online result, and G_i depends on cells within 1 of i: after a
 scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``).
 ``published_log_odds`` computes G over whole arrays (the batch reference), and
 ``published_at`` at listed cells of the grid's flat layers (the per-scan numpy path;
-compiled.apply_cells does the same float32 operations).
+compiled.apply_cells does the same float32 comparisons).
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
-import scipy.ndimage
 
 from .conversions import log_odds
 
 FILTER_MODES = ("linear", "gated")
 CONFIDENCE_MARGIN = 1e-3
-"""Relative margin above l_occ that a confident cell's log-odds must exceed."""
-NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], dtype=np.uint8)
-"""The second-order neighbourhood (Fig. 1 of the paper), centre excluded."""
+"""Relative margin m beyond l_occ that a confident (or seen-free) cell's log-odds must pass."""
+NEIGHBOUR_OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
+"""The second-order neighbourhood (Fig. 1 of the paper), as (row, column) offsets."""
+LINE_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
+"""One end of each line through a cell (row, column, diagonals); the other end is minus it."""
+
+
+class GateThresholds(NamedTuple):
+    """The gated mode's float32 log-odds bounds, as both engines compare them."""
+
+    occupied_above: np.float32  # t_occ: the raw map calls a cell occupied above it
+    confident_above: np.float32  # (1 + m) l_occ
+    seen_free_below: np.float32  # -(1 + m) l_occ
+    kept_floor: np.float32  # t+, the least float32 above t_occ
 
 
 def validate_filter_mode(mode: str) -> None:
@@ -51,11 +70,17 @@ def value_radius(mode: str, kernel_radius: int) -> int:
     return max(kernel_radius, 1) if mode == "gated" else kernel_radius
 
 
-def gate_thresholds(occupied_thresh: float, l_occ: float) -> tuple[np.float32, np.float32, np.float32]:
-    """(t_occ, confident log-odds, kept floor t+) as the float32 values both engines use."""
+def gate_thresholds(occupied_thresh: float, l_occ: float, clamp_min: float | None = None) -> GateThresholds:
+    """The bounds for a map's occupied_thresh and a sensor's hit log-odds l_occ. With L
+    clamped at ``clamp_min`` above -(1 + m) l_occ, a cell at the clamp floor is seen free
+    (the map records no more free evidence than that)."""
     occupied_above = np.float32(log_odds(occupied_thresh))
+    confident = np.float32((1.0 + CONFIDENCE_MARGIN) * l_occ)
+    seen_free_below = -confident
+    if clamp_min is not None:
+        seen_free_below = max(seen_free_below, np.nextafter(np.float32(clamp_min), np.float32(np.inf)))
     kept_floor = np.nextafter(occupied_above, np.float32(np.inf))
-    return occupied_above, np.float32((1.0 + CONFIDENCE_MARGIN) * l_occ), kept_floor
+    return GateThresholds(occupied_above, confident, seen_free_below, kept_floor)
 
 
 def published_log_odds(
@@ -63,23 +88,41 @@ def published_log_odds(
     raw: np.ndarray,
     filtered: np.ndarray,
     observed: np.ndarray,
-    occupied_above: np.float32,
-    confident_above: np.float32,
-    kept_floor: np.float32,
-    min_support: int = 1,
+    gate: GateThresholds,
+    line_test: bool = True,
 ) -> np.ndarray:
     """G over whole (rows, cols) layers; cells beyond the arrays count as unobserved.
 
-    ``min_support`` (raw-occupied neighbours a kept, not confident cell needs) is 1 in the
-    mode; filter_study also measures 2.
-    """
+    ``line_test`` False keeps every weak hit with an occupied neighbour (the rule before the
+    line test, which filter_study still measures)."""
     validate_filter_mode(mode)
     if mode == "linear":
         return filtered.copy()
-    occupied = observed & (raw > occupied_above)
-    support = scipy.ndimage.correlate(occupied.view(np.uint8), NEIGHBOURS, mode="constant", cval=0)
-    kept = occupied & ((raw > confident_above) | (support >= min_support))
-    return np.where(kept, np.maximum(filtered, kept_floor), filtered)
+    occupied = observed & (raw > gate.occupied_above)
+    confident = occupied & (raw > gate.confident_above)
+    rows, cols = raw.shape
+    # Padded by one cell: beyond the arrays is unobserved (not occupied, not seen free).
+    padded = {
+        "occupied": np.pad(occupied, 1),
+        "confident": np.pad(confident, 1),
+        "not_seen_free": np.pad(~observed | (raw >= gate.seen_free_below), 1, constant_values=True),
+    }
+
+    def at(name: str, dy: int, dx: int) -> np.ndarray:
+        """Layer ``name`` at (y + dy, x + dx) for every cell (y, x)."""
+        return padded[name][1 + dy : 1 + dy + rows, 1 + dx : 1 + dx + cols]
+
+    touches_occupied = np.zeros_like(occupied)
+    touches_confident = np.zeros_like(occupied)
+    for dy, dx in NEIGHBOUR_OFFSETS:
+        touches_occupied |= at("occupied", dy, dx)
+        touches_confident |= at("confident", dy, dx)
+    continues_a_line = np.zeros_like(occupied)
+    for dy, dx in LINE_OFFSETS:
+        continues_a_line |= at("not_seen_free", dy, dx) & at("not_seen_free", -dy, -dx)
+    structure = touches_occupied & continues_a_line if line_test else touches_occupied
+    kept = occupied & (confident | touches_confident | structure)
+    return np.where(kept, np.maximum(filtered, gate.kept_floor), filtered)
 
 
 def published_at(
@@ -89,9 +132,7 @@ def published_at(
     filtered: np.ndarray,
     observed: np.ndarray,
     width: int,
-    occupied_above: np.float32,
-    confident_above: np.float32,
-    kept_floor: np.float32,
+    gate: GateThresholds,
 ) -> np.ndarray:
     """G at flat indices ``cells`` of flat (row-major, ``width`` cells a row) layers.
 
@@ -102,14 +143,28 @@ def published_at(
     if mode == "linear":
         return value
     centre = raw[cells]
-    occupied = np.flatnonzero(observed[cells] & (centre > occupied_above))
+    occupied = np.flatnonzero(observed[cells] & (centre > gate.occupied_above))
     candidates = cells[occupied]
-    kept = centre[occupied] > confident_above
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dy or dx:
-                neighbour = candidates + (dy * width + dx)
-                kept |= observed[neighbour] & (raw[neighbour] > occupied_above)
-    chosen = occupied[kept]
-    value[chosen] = np.maximum(value[chosen], kept_floor)
+
+    def neighbour(dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:
+        """(observed, L) of each candidate's neighbour at offset (dy, dx)."""
+        index = candidates + (dy * width + dx)
+        return observed[index], raw[index]
+
+    def not_seen_free(dy: int, dx: int) -> np.ndarray:
+        seen, log_odds_there = neighbour(dy, dx)
+        return ~seen | (log_odds_there >= gate.seen_free_below)
+
+    kept = centre[occupied] > gate.confident_above
+    supported = np.zeros_like(kept)
+    for dy, dx in NEIGHBOUR_OFFSETS:
+        seen, log_odds_there = neighbour(dy, dx)
+        occupied_there = seen & (log_odds_there > gate.occupied_above)
+        supported |= occupied_there
+        kept |= occupied_there & (log_odds_there > gate.confident_above)
+    continues_a_line = np.zeros_like(kept)
+    for dy, dx in LINE_OFFSETS:
+        continues_a_line |= not_seen_free(dy, dx) & not_seen_free(-dy, -dx)
+    chosen = occupied[kept | (supported & continues_a_line)]
+    value[chosen] = np.maximum(value[chosen], gate.kept_floor)
     return value

@@ -33,7 +33,7 @@ from .bag_mapping import MappingResult, ReplayError, map_bags, plan_bag
 from .carmen import CarmenError, parse_log, read_lines
 from .carmen_import import import_log
 from .conversions import occupancy_values, probability
-from .filter_modes import gate_thresholds, published_log_odds
+from .filter_modes import published_log_odds
 from .filtering import dilate_known, filter_map
 from .mapper import FilterConfig, OnlineMapper
 from .metrics import Visibility, align, map_metrics, visibility
@@ -68,13 +68,13 @@ class Variant:
     size: int
     sigma2: float
     filter_mode: str
-    min_support: int = 1  # gated only; 2 is measured in batch, not a mode of the node
+    line_test: bool = True  # gated only; without it (the earlier rule) in batch, not a mode of the node
 
     @property
     def label(self) -> str:
         kernel = f"paper n_v={self.size}" if self.kernel_mode == "paper" else "exact"
-        support = f" (support ≥ {self.min_support})" if self.min_support != 1 else ""
-        return f"{kernel} σ²={self.sigma2:g} {self.filter_mode}{support}"
+        rule = "" if self.line_test else " (no line test)"
+        return f"{kernel} σ²={self.sigma2:g} {self.filter_mode}{rule}"
 
     def params(self) -> dict[str, Value]:
         return {
@@ -90,7 +90,9 @@ class Variant:
 
 PAPER, EXACT = Variant("paper", 3, 0.25, "linear"), Variant("exact", 3, 0.25, "linear")
 GATED, EXACT_GATED = Variant("paper", 3, 0.25, "gated"), Variant("exact", 3, 0.25, "gated")
+NO_LINE_TEST = Variant("paper", 3, 0.25, "gated", line_test=False)
 HEADLINE = (PAPER, EXACT, GATED, EXACT_GATED)
+SEED_VARIANTS = (PAPER, GATED, NO_LINE_TEST)
 SWEEP = (
     *(
         Variant(kernel, size, sigma2, mode)
@@ -99,7 +101,7 @@ SWEEP = (
         for sigma2 in (0.1, 0.25, 1.0)
         for mode in ("linear", "gated")
     ),
-    Variant("paper", 3, 0.25, "gated", min_support=2),
+    NO_LINE_TEST,
 )
 
 
@@ -111,9 +113,8 @@ def batch_layers(mapper: OnlineMapper, variant: Variant) -> tuple[np.ndarray, np
     filtered = filter_map(mapper.raw, kernel)
     known = dilate_known(mapper.observed, kernel.shape[0] // 2, pad=False)
     output = mapper.config.output
-    thresholds = gate_thresholds(output.occupied_thresh, mapper.config.sensor.l_occ)
     shown = published_log_odds(
-        variant.filter_mode, mapper.raw, filtered, mapper.observed, *thresholds, variant.min_support
+        variant.filter_mode, mapper.raw, filtered, mapper.observed, mapper.config.gate, variant.line_test
     )
     values = occupancy_values(shown, known, "trinary", output.occupied_thresh, output.free_thresh)
     return values, shown
@@ -184,9 +185,9 @@ def simulated_world(name: str, repeats: int) -> dict[str, Any]:
 
 
 def seed_runs(name: str, seeds: int, workdir: Path) -> list[dict[str, dict[str, float]]]:
-    """Metrics of the raw map, the paper's filter and the gated mode (batch) of world ``name``
-    simulated with mrf_sim's seeds 1 to ``seeds`` (seed 1 is the bundled bag), each mapped
-    with the bundled bag's parameters."""
+    """Metrics of the raw map, the paper's filter and the gated mode with and without its line
+    test (batch) of world ``name`` simulated with mrf_sim's seeds 1 to ``seeds`` (seed 1 is
+    the bundled bag), each mapped with the bundled bag's parameters."""
     values = load_params_file(bundled_bag(name)[1])
     runs = []
     for seed in range(1, seeds + 1):
@@ -196,32 +197,41 @@ def seed_runs(name: str, seeds: int, workdir: Path) -> list[dict[str, dict[str, 
         assert result.truth is not None
         truth, seen, mapper = result.truth, visibility(result.truth, result.views), result.mapper
         run = {"raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw)}
-        for variant in (PAPER, GATED):
+        for variant in SEED_VARIANTS:
             run[variant.label] = world_metrics(truth, seen, mapper, *batch_layers(mapper, variant))
         runs.append(run)
     return runs
 
 
 def seed_markdown(name: str, runs: list[dict[str, dict[str, float]]]) -> list[str]:
-    """The means over seeds, and on how many seeds the gated mode meets each quality target."""
-    labels = ("raw", PAPER.label, GATED.label)
+    """The means over seeds, and for each gated rule on how many seeds it meets each quality
+    target (wall recall, speckle, Brier)."""
+
+    def held(label: str) -> str:
+        maps = [(run[label], run[PAPER.label], run["raw"]) for run in runs]
+        counts = (
+            sum(g["wall_recall"] >= r["wall_recall"] for g, _, r in maps),
+            sum(g["speckle_rate"] <= 1.5 * p["speckle_rate"] for g, p, _ in maps),
+            sum(g["brier"] <= p["brier"] for g, p, _ in maps),
+        )
+        return " / ".join(map(str, counts))
+
+    maps = [("raw", False), *((variant.label, variant.filter_mode == "gated") for variant in SEED_VARIANTS)]
     rows = [
-        [label, *(f"{np.mean([run[label][key] for run in runs]):{spec}}" for key, _, spec in SIM_COLUMNS)]
-        for label in labels
+        [
+            label,
+            *(f"{np.mean([run[label][key] for run in runs]):{spec}}" for key, _, spec in SIM_COLUMNS),
+            held(label) if gated else "",
+        ]
+        for label, gated in maps
     ]
-    gated = [(run[GATED.label], run[PAPER.label], run["raw"]) for run in runs]
-    held = (
-        sum(g["wall_recall"] >= r["wall_recall"] for g, _, r in gated),
-        sum(g["speckle_rate"] <= 1.5 * p["speckle_rate"] for g, p, _ in gated),
-        sum(g["brier"] <= p["brier"] for g, p, _ in gated),
-    )
     return [
         "",
         f"**{name}**, {len(runs)} runs of mrf_sim (seeds 1-{len(runs)}; seed 1 is the bundled bag), batch "
-        f"maps, means over the runs. The gated mode's wall recall ≥ raw in {held[0]}, speckle ≤ 1.5 × "
-        f"paper in {held[1]} and Brier ≤ paper in {held[2]} of the {len(runs)} runs.",
+        f"maps, means over the runs. The last column counts the runs in which a gated map meets "
+        f"its targets: wall recall ≥ raw / speckle ≤ 1.5 × paper / Brier ≤ paper.",
         "",
-        *_table(["map", *(label for _, label, _ in SIM_COLUMNS)], rows),
+        *_table(["map", *(label for _, label, _ in SIM_COLUMNS), "runs meeting targets"], rows),
     ]
 
 

@@ -10,7 +10,7 @@ Known cells: raw known = observed by at least one scan; filtered known = an obse
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
 refreshed only where a scan changed them, so publishing is a copy. The filtered values
 show the filter mode's log-odds (filter_modes): F (``linear``) or the ``gated`` map, which
-keeps supported or confident raw obstacles that F would erode; they are refreshed within
+keeps confident raw obstacles and structures that F would erode; they are refreshed within
 ``margin`` (max(r, 1) when gated) of the cells a scan observed.
 """
 
@@ -23,7 +23,13 @@ import numpy as np
 from . import compiled
 from .cell_update import UpdateRule, apply_cells
 from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
-from .filter_modes import gate_thresholds, published_log_odds, validate_filter_mode, value_radius
+from .filter_modes import (
+    GateThresholds,
+    gate_thresholds,
+    published_log_odds,
+    validate_filter_mode,
+    value_radius,
+)
 from .filtering import DIRECT_MAX_TAPS, dilate_known, filter_map, filter_update
 from .grid import CellBox, GrowingGrid, Layer, MapCapacityError
 from .kernel import make_kernel
@@ -94,6 +100,12 @@ class MapperConfig:
     def __post_init__(self) -> None:
         if self.clamp and not self.clamp_min < 0.0 < self.clamp_max:
             raise ValueError(f"need clamp_min < 0 < clamp_max, got {self.clamp_min}, {self.clamp_max}")
+
+    @property
+    def gate(self) -> GateThresholds:
+        """The gated mode's bounds for these thresholds, sensor and clamping (filter_modes)."""
+        clamp_min = self.clamp_min if self.clamp else None
+        return gate_thresholds(self.output.occupied_thresh, self.sensor.l_occ, clamp_min)
 
 
 @dataclass(frozen=True)
@@ -307,7 +319,7 @@ class OnlineMapper:
             self.raw[rows, cols],
             self.filtered[rows, cols],
             self.observed[rows, cols],
-            *gate_thresholds(self.config.output.occupied_thresh, self.config.sensor.l_occ),
+            self.config.gate,
         )
         return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
 

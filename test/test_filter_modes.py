@@ -16,6 +16,7 @@ from mrf_occupancy_ros.filter_study import (
     END,
     GATED,
     HEADLINE,
+    NO_LINE_TEST,
     PAPER,
     seed_markdown,
     seed_runs,
@@ -27,7 +28,8 @@ from mrf_occupancy_ros.filtering import filter_map
 from mrf_occupancy_ros.kernel import mrf_kernel
 from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
 
-T_OCC, CONFIDENT, FLOOR = gate_thresholds(0.65, log_odds(0.9))
+GATE = gate_thresholds(0.65, log_odds(0.9))
+T_OCC, FLOOR = GATE.occupied_above, GATE.kept_floor
 L_HIT, L_MISS = np.float32(log_odds(0.9)), np.float32(log_odds(0.1))
 
 
@@ -43,31 +45,85 @@ def test_the_gate_removes_a_lone_hit_and_keeps_a_thin_wall_and_a_confident_cell(
     raw[1, 9] = L_HIT  # a lone single hit: noise
     raw[2:8, 6] = L_HIT  # a wall one cell thick, each cell hit once
     raw, filtered, observed = layers(raw)
-    linear = published_log_odds("linear", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
-    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    linear = published_log_odds("linear", raw, filtered, observed, GATE)
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
     assert np.array_equal(linear, filtered)
     assert (filtered[2:8, 6] < T_OCC).all()  # the paper's filter erodes the whole wall
-    assert (gated[2:8, 6] == FLOOR).all() and FLOOR > T_OCC  # the gate keeps it, just occupied
+    assert (gated[3:7, 6] == FLOOR).all() and FLOOR > T_OCC  # the gate keeps it, just occupied
+    # Its two ends, hit once with free space seen twice beyond, look like noise on a wall's side.
+    assert gated[2, 6] == filtered[2, 6] and gated[7, 6] == filtered[7, 6]
     assert filtered[1, 9] < T_OCC and gated[1, 9] == filtered[1, 9]  # the lone hit stays filtered away
     assert gated[4, 2] == max(filtered[4, 2], FLOOR)
     changed = gated != filtered
-    assert changed.sum() == 7  # the six wall cells and the confident cell, nothing else
+    assert changed.sum() == 5  # the four wall cells and the confident cell, nothing else
     values = occupancy_values(gated, observed)
-    assert (values[2:8, 6] == 100).all() and values[4, 2] == 100 and values[1, 9] == 0
+    assert (values[3:7, 6] == 100).all() and values[4, 2] == 100 and values[1, 9] == 0
+    before = published_log_odds("gated", raw, filtered, observed, GATE, line_test=False)
+    assert before[2, 6] == before[7, 6] == FLOOR  # the rule without the line test kept them
+
+
+def wall_seen_from_below(wall: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(L, F, observed): a wall along row 2 with the given log-odds, unobserved behind it
+    (rows 0 and 1), free space seen twice in front of it (rows 3 to 7)."""
+    raw = np.full((8, len(wall)), 2 * L_MISS, dtype=np.float32)
+    raw[2] = wall
+    raw, filtered, _ = layers(raw)
+    observed = np.ones(raw.shape, dtype=bool)
+    observed[:2] = False
+    return raw, filtered, observed
+
+
+def test_a_noise_hit_standing_in_front_of_a_wall_is_not_kept():
+    raw, filtered, observed = wall_seen_from_below([L_HIT] * 10)
+    raw[3, 5] = L_HIT  # a range-noise hit one cell in front of the wall, seen free around it
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
+    assert (gated[2] == np.maximum(filtered[2], FLOOR)).all()  # the wall: every cell kept
+    assert gated[3, 5] == filtered[3, 5] < T_OCC  # the hit: every line through it ends seen free
+    before = published_log_odds("gated", raw, filtered, observed, GATE, line_test=False)
+    assert before[3, 5] == FLOOR  # the rule without the line test kept it: it touches the wall
+
+
+def test_with_clamping_above_minus_l_occ_a_cell_at_the_floor_is_seen_free():
+    raw, filtered, observed = wall_seen_from_below([L_HIT] * 10)
+    raw[3, 5] = L_HIT
+    raw = np.clip(raw, np.float32(-2.0), np.float32(3.5))  # OctoMap's clamp: one miss reaches -2
+    clamped = gate_thresholds(0.65, log_odds(0.9), clamp_min=-2.0)
+    assert clamped.seen_free_below == np.nextafter(np.float32(-2.0), np.float32(0.0)) > GATE.seen_free_below
+    assert published_log_odds("gated", raw, filtered, observed, clamped)[3, 5] == filtered[3, 5]
+    assert published_log_odds("gated", raw, filtered, observed, GATE)[3, 5] == FLOOR  # nothing seen free
+
+
+def test_a_wall_cell_missed_once_still_carries_the_wall_but_one_seen_free_does_not():
+    once = [L_HIT, L_HIT, L_HIT, L_MISS, L_HIT, L_HIT, L_HIT]  # an overshooting beam crossed col 3
+    raw, filtered, observed = wall_seen_from_below(once)
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
+    assert (gated[2, [0, 1, 2, 4, 5, 6]] == FLOOR).all()
+    twice = [L_HIT, L_HIT, L_HIT, 2 * L_MISS, L_HIT, L_HIT, L_HIT]
+    raw, filtered, observed = wall_seen_from_below(twice)
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
+    assert (gated[2, [1, 5]] == FLOOR).all()
+    assert gated[2, 2] == filtered[2, 2] and gated[2, 4] == filtered[2, 4]  # seen free on every line
+
+
+def test_a_weak_hit_touching_a_confident_cell_is_kept():
+    raw, filtered, observed = wall_seen_from_below([2 * L_HIT] * 8)  # a wall hit twice a cell
+    raw[3, 4] = L_HIT  # a single hit on its face: the fringe of a surface hit repeatedly
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
+    assert gated[3, 4] == max(filtered[3, 4], FLOOR)
 
 
 def test_a_net_single_hit_is_not_confident():
     raw = np.full((5, 5), L_MISS, dtype=np.float32)
     raw[2, 2] = L_HIT + L_HIT + L_MISS  # two hits and a miss: 2.197, just l_occ by rounding
     raw, filtered, observed = layers(raw)
-    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
     assert raw[2, 2] > T_OCC and gated[2, 2] == filtered[2, 2] < T_OCC
 
 
 def test_where_f_already_says_occupied_the_gate_changes_nothing():
     raw = np.full((7, 7), 5 * L_HIT, dtype=np.float32)  # a block hit five times
     raw, filtered, observed = layers(raw)
-    gated = published_log_odds("gated", raw, filtered, observed, T_OCC, CONFIDENT, FLOOR)
+    gated = published_log_odds("gated", raw, filtered, observed, GATE)
     assert (filtered[1:-1, 1:-1] > FLOOR).all() and np.array_equal(gated[1:-1, 1:-1], filtered[1:-1, 1:-1])
 
 
@@ -96,6 +152,8 @@ CONFIGS = {
         filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated"),
         output=OutputConfig(mode="scale"),
     ),
+    # Clamped at the OctoMap floor, above -l_occ: cells at the floor are seen free.
+    "gated_clamped": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated"), clamp=True),
 }
 
 
@@ -110,8 +168,7 @@ def test_the_online_map_is_the_gate_of_the_online_layers(name: str, use_compiled
     for scan, pose in hokuyo_like(3, 40, False):
         mapper.insert_scan(scan, pose)
     out = config.output
-    thresholds = gate_thresholds(out.occupied_thresh, config.sensor.l_occ)
-    shown = published_log_odds("gated", mapper.raw, mapper.filtered, mapper.observed, *thresholds)
+    shown = published_log_odds("gated", mapper.raw, mapper.filtered, mapper.observed, config.gate)
     expected = occupancy_values(shown, mapper.filtered_known, out.mode, out.occupied_thresh, out.free_thresh)
     assert np.array_equal(mapper.filtered_values, expected)
     assert np.array_equal(mapper.published_log_odds(), shown)
@@ -168,14 +225,17 @@ def test_the_study_report_states_each_target_from_the_numbers(tmp_path):
 def test_the_seed_study_counts_the_runs_where_each_target_holds():
     raw = metrics(0.5, 0.01, 0.2)
     runs = [  # the gated mode meets wall and speckle in the first run, only Brier in the second
-        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.10), GATED.label: metrics(0.6, 0.0, 0.12)},
-        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.12), GATED.label: metrics(0.4, 0.01, 0.11)},
-    ]
+        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.10), GATED.label: metrics(0.6, 0.0, 0.12),
+         NO_LINE_TEST.label: metrics(0.7, 0.01, 0.13)},
+        {"raw": raw, PAPER.label: metrics(0.1, 0.0, 0.12), GATED.label: metrics(0.4, 0.01, 0.11),
+         NO_LINE_TEST.label: metrics(0.7, 0.01, 0.13)},
+    ]  # fmt: skip
     lines = seed_markdown("w", runs)
-    counts = "wall recall ≥ raw in 1, speckle ≤ 1.5 × paper in 1 and Brier ≤ paper in 1 of the 2 runs"
-    assert counts in lines[1]
-    gated_row = next(line for line in lines if line.startswith(f"| {GATED.label} |"))
-    assert gated_row.split(" | ")[1:] == ["0.50%", "0.00%", "90.0%", "50.0%", "50.0%", "0.1150 |"]
+    assert "wall recall ≥ raw / speckle ≤ 1.5 × paper / Brier ≤ paper" in lines[1]
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in lines if line.startswith("| ")}
+    assert rows[GATED.label] == ["0.50%", "0.00%", "90.0%", "50.0%", "50.0%", "0.1150", "1 / 1 / 1 |"]
+    assert rows[NO_LINE_TEST.label][-1] == "2 / 0 / 0 |"
+    assert rows["raw"][-1] == " |" and rows[PAPER.label][-1] == " |"
 
 
 def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor(tmp_path):
