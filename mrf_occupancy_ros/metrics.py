@@ -81,6 +81,16 @@ def truth_from_grid(values: np.ndarray, resolution: float, origin: tuple[float, 
     )
 
 
+def truth_values(
+    truth: World, shape: tuple[int, int], resolution: float, origin: tuple[float, float]
+) -> np.ndarray:
+    """The truth as OccupancyGrid values (100 / 0, -1 outside it) on a map's lattice: ``shape``
+    cells of ``resolution`` m from ``origin`` (m, the map frame)."""
+    window = truth_from_grid(np.zeros(shape), resolution, origin)
+    values = np.where(truth.occupied, 100, 0).astype(np.int8)
+    return align(values, truth.origin, truth.resolution, window, -1)
+
+
 def visibility(truth: World, views: Iterable[ScanView]) -> Visibility:
     """The cells a noise-free laser would observe from every view."""
     free = np.zeros(truth.shape, dtype=bool)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .bag_io import BagReader, grid_values
 from .figures import write_side_by_side
-from .metrics import align, truth_from_grid
+from .metrics import truth_from_grid, truth_values
 from .replay import bundled_bag
 from .replay import main as replay_main
 
@@ -58,9 +58,7 @@ def truth_on_lattice(
     truth = truth_from_grid(
         grid_values(message), info.resolution, (info.origin.position.x, info.origin.position.y)
     )
-    window = truth_from_grid(np.zeros(shape), resolution, origin)
-    values = np.where(truth.occupied, 100, 0).astype(np.int8)
-    return align(values, truth.origin, truth.resolution, window, -1)  # truth onto the map's window
+    return truth_values(truth, shape, resolution, origin)
 
 
 def replay_bag(name: str, work: Path) -> dict[str, Any]:

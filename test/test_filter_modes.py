@@ -8,25 +8,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from test_compiled import hokuyo_like
+from test_map_io import parse_png
 
 from mrf_occupancy_ros.conversions import log_odds, occupancy_values
+from mrf_occupancy_ros.figures import side_by_side
 from mrf_occupancy_ros.filter_modes import gate_thresholds, published_log_odds, validate_filter_mode
-from mrf_occupancy_ros.filter_study import (
-    BEGIN,
-    END,
-    GATED,
-    HEADLINE,
-    NO_LINE_TEST,
-    PAPER,
-    seed_markdown,
-    seed_runs,
-    simulated_world,
-    targets,
-    write_results,
-)
+from mrf_occupancy_ros.filter_report import BEGIN, END, modes_figure, seed_markdown, targets, write_results
+from mrf_occupancy_ros.filter_study import seed_runs, simulated_world
+from mrf_occupancy_ros.filter_variants import GATED, HEADLINE, NO_LINE_TEST, PAPER
 from mrf_occupancy_ros.filtering import filter_map
 from mrf_occupancy_ros.kernel import mrf_kernel
 from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.metrics import truth_values
+from mrf_occupancy_ros.worlds import World
 
 GATE = gate_thresholds(0.65, log_odds(0.9))
 T_OCC, FLOOR = GATE.occupied_above, GATE.kept_floor
@@ -242,7 +236,8 @@ def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor(tmp_p
     """The headline maps, mapped online with the mode as a parameter, score as the batch
     rows of the same variants (they differ by the float rounding of F only), and the gated
     mode keeps at least the raw map's walls while the paper's filter loses most."""
-    world = simulated_world("corridor", repeats=1)
+    world = simulated_world("corridor", repeats=1, figure=tmp_path / "corridor_modes.png")
+    assert (tmp_path / "corridor_modes.png").read_bytes().startswith(b"\x89PNG")
     for variant in HEADLINE:
         online, batch = world["online"][variant.label], world["sweep"][variant.label]
         assert online["batch_disagreements"] <= 2, variant.label
@@ -254,3 +249,24 @@ def test_the_study_scores_online_maps_like_the_batch_sweep_on_the_corridor(tmp_p
     [seed_one] = seed_runs("corridor", 1, tmp_path)  # simulated again: seed 1 is the bundled bag
     assert seed_one["raw"] == raw
     assert seed_one[GATED.label] == world["sweep"][GATED.label]
+
+
+def test_the_modes_figure_shows_truth_raw_and_each_mode_on_one_lattice(tmp_path):
+    scans = list(hokuyo_like(2, 20, False))
+    maps = {mode: OnlineMapper(MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode=mode)))
+            for mode in ("linear", "gated")}  # fmt: skip
+    for mapper in maps.values():
+        for scan, pose in scans:
+            mapper.insert_scan(scan, pose)
+    raw = maps["linear"]
+    truth = World("t", np.eye(40, dtype=bool), 0.1, (raw.origin[0] + 0.5, raw.origin[1] + 0.5))
+    _, pixels = parse_png(modes_figure(tmp_path / "f" / "modes.png", truth, raw, maps))
+    truth_panel = truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin)
+    assert (truth_panel == 100).sum() >= 30  # the diagonal, on the map's lattice
+    panels = [truth_panel, raw.raw_values, maps["linear"].filtered_values, maps["gated"].filtered_values]
+    labels = ["truth", "raw", "linear", "gated"]
+    np.testing.assert_array_equal(pixels, side_by_side(panels, labels, raw.resolution))
+    elsewhere = OnlineMapper(MapperConfig(resolution=0.2))  # another lattice
+    elsewhere.insert_scan(*scans[0])
+    with pytest.raises(ValueError, match="not on the raw map's lattice"):
+        modes_figure(tmp_path / "g.png", truth, raw, {"other": elsewhere})

@@ -1,0 +1,65 @@
+"""The maps the filter study measures: the kernel (the paper's n_v x n_v, or the exact MAP
+kernel) and the filter mode of each, and the metric columns of its tables."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .mapper import FilterConfig
+from .params import Value
+
+WORLDS = ("corridor", "office")
+SIM_COLUMNS = (
+    ("speckle_rate", "speckle", ".2%"),
+    ("false_occupied_rate", "free called occ.", ".2%"),
+    ("free_recall", "free recall", ".1%"),
+    ("wall_recall", "wall recall", ".1%"),
+    ("wall_recall_1cell", "wall recall 1 cell", ".1%"),
+    ("brier", "Brier", ".4f"),
+)
+"""(metric key, column label, format) of the simulated worlds' tables."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One filtered map: the kernel (paper n_v x n_v, or exact) and the filter mode."""
+
+    kernel_mode: str
+    size: int
+    sigma2: float
+    filter_mode: str
+    line_test: bool = True  # gated only; without it (the earlier rule) in batch, not a mode of the node
+
+    @property
+    def label(self) -> str:
+        kernel = f"paper n_v={self.size}" if self.kernel_mode == "paper" else "exact"
+        rule = "" if self.line_test else " (no line test)"
+        return f"{kernel} σ²={self.sigma2:g} {self.filter_mode}{rule}"
+
+    def params(self) -> dict[str, Value]:
+        return {
+            "kernel_mode": self.kernel_mode,
+            "kernel_size": self.size,
+            "sigma2": self.sigma2,
+            "filter_mode": self.filter_mode,
+        }
+
+    def filter_config(self) -> FilterConfig:
+        return FilterConfig(self.kernel_mode, self.size, self.sigma2, filter_mode=self.filter_mode)
+
+
+PAPER, EXACT = Variant("paper", 3, 0.25, "linear"), Variant("exact", 3, 0.25, "linear")
+GATED, EXACT_GATED = Variant("paper", 3, 0.25, "gated"), Variant("exact", 3, 0.25, "gated")
+NO_LINE_TEST = Variant("paper", 3, 0.25, "gated", line_test=False)
+HEADLINE = (PAPER, EXACT, GATED, EXACT_GATED)
+SEED_VARIANTS = (PAPER, GATED, NO_LINE_TEST)
+SWEEP = (
+    *(
+        Variant(kernel, size, sigma2, mode)
+        for kernel, sizes in (("paper", (3, 5, 7)), ("exact", (3,)))
+        for size in sizes
+        for sigma2 in (0.1, 0.25, 1.0)
+        for mode in ("linear", "gated")
+    ),
+    NO_LINE_TEST,
+)
