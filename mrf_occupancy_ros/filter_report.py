@@ -10,19 +10,29 @@ from typing import Any
 import numpy as np
 
 from .figures import write_side_by_side
-from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SIM_COLUMNS, SWEEP
+from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SWEEP
 from .mapper import OnlineMapper
 from .metrics import truth_values
 from .worlds import World
 
 BEGIN, END = "<!-- RESULTS BEGIN (python -m mrf_occupancy_ros.filter_study) -->", "<!-- RESULTS END -->"
+SIM_COLUMNS = (
+    ("speckle_rate", "speckle", ".2%"),
+    ("false_occupied_rate", "free called occ.", ".2%"),
+    ("free_recall", "free recall", ".1%"),
+    ("wall_recall", "wall recall", ".1%"),
+    ("wall_recall_1cell", "wall recall 1 cell", ".1%"),
+    ("brier", "Brier", ".4f"),
+)
+"""(metric key, column label, format) of the simulated worlds' tables."""
 
 
 def modes_figure(path: Path, truth: World, raw: OnlineMapper, maps: dict[str, OnlineMapper]) -> Path:
     """A PNG of the ground truth, ``raw``'s raw map and the published map of each of ``maps``
     (label: online mapper of the same scans, so on the same lattice)."""
+    lattice = (raw.origin, raw.resolution, raw.raw_values.shape)
     for label, mapper in maps.items():
-        if mapper.origin != raw.origin or mapper.raw_values.shape != raw.raw_values.shape:
+        if (mapper.origin, mapper.resolution, mapper.raw_values.shape) != lattice:
             raise ValueError(f"the {label} map is not on the raw map's lattice")
     values = [truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin), raw.raw_values]
     values += [mapper.filtered_values for mapper in maps.values()]

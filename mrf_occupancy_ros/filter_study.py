@@ -36,7 +36,7 @@ from .carmen_import import import_log
 from .conversions import occupancy_values, probability
 from .filter_modes import published_log_odds
 from .filter_report import modes_figure, results_markdown, write_results
-from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SWEEP, WORLDS, Variant
+from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SWEEP, Variant
 from .filtering import dilate_known, filter_map
 from .mapper import OnlineMapper
 from .metrics import Visibility, align, map_metrics, visibility
@@ -45,6 +45,8 @@ from .real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, REPO, consistency, log_
 from .replay import bundled_bag
 from .sim_cli import simulate
 from .worlds import World
+
+WORLDS = ("corridor", "office")
 
 
 def batch_layers(mapper: OnlineMapper, variant: Variant) -> tuple[np.ndarray, np.ndarray]:

@@ -1,5 +1,5 @@
 """The maps the filter study measures: the kernel (the paper's n_v x n_v, or the exact MAP
-kernel) and the filter mode of each, and the metric columns of its tables."""
+kernel) and the filter mode of each."""
 
 from __future__ import annotations
 
@@ -7,17 +7,6 @@ from dataclasses import dataclass
 
 from .mapper import FilterConfig
 from .params import Value
-
-WORLDS = ("corridor", "office")
-SIM_COLUMNS = (
-    ("speckle_rate", "speckle", ".2%"),
-    ("false_occupied_rate", "free called occ.", ".2%"),
-    ("free_recall", "free recall", ".1%"),
-    ("wall_recall", "wall recall", ".1%"),
-    ("wall_recall_1cell", "wall recall 1 cell", ".1%"),
-    ("brier", "Brier", ".4f"),
-)
-"""(metric key, column label, format) of the simulated worlds' tables."""
 
 
 @dataclass(frozen=True)

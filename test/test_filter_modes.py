@@ -259,10 +259,13 @@ def test_the_modes_figure_shows_truth_raw_and_each_mode_on_one_lattice(tmp_path)
         for scan, pose in scans:
             mapper.insert_scan(scan, pose)
     raw = maps["linear"]
-    truth = World("t", np.eye(40, dtype=bool), 0.1, (raw.origin[0] + 0.5, raw.origin[1] + 0.5))
+    occupied = np.zeros((10, 20), dtype=bool)
+    occupied[2, 5] = True  # 1.0 m east and 2.0 m north of the map's origin, in the truth's grid
+    truth = World("t", occupied, 0.1, (raw.origin[0] + 1.0, raw.origin[1] + 2.0))
     _, pixels = parse_png(modes_figure(tmp_path / "f" / "modes.png", truth, raw, maps))
     truth_panel = truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin)
-    assert (truth_panel == 100).sum() >= 30  # the diagonal, on the map's lattice
+    assert truth_panel[22, 15] == 100 and (truth_panel == 100).sum() == 1  # row 20 + 2, column 10 + 5
+    assert (truth_panel == 0).sum() == occupied.size - 1 and truth_panel[0, 0] == -1  # outside: unknown
     panels = [truth_panel, raw.raw_values, maps["linear"].filtered_values, maps["gated"].filtered_values]
     labels = ["truth", "raw", "linear", "gated"]
     np.testing.assert_array_equal(pixels, side_by_side(panels, labels, raw.resolution))

@@ -4,7 +4,9 @@ of valid messages mixed with messages malformed in every field (fuzz_messages).
 Invariants, after every message: nothing raises; a message that integrates no scan changes
 no cell; received = integrated + rejected + waiting; the map stays within max_cells and
 12 bytes a cell. At the end of a stream the map is bit for bit the map of a pipeline fed
-only the stream's valid messages. Examples are derandomised (the same every run);
+only the stream's valid messages, and the published values (refreshed scan by scan) are the
+filter mode's map of the final layers. Each stream draws its filter mode, output mode and
+kernel radius (MAP_SETTINGS). Examples are derandomised (the same every run);
 MRF_FUZZ_SCALE=10 runs ten times as many, with fresh random ones.
 """
 
@@ -37,6 +39,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mrf_occupancy_ros import params
+from mrf_occupancy_ros.conversions import occupancy_values
+from mrf_occupancy_ros.filter_modes import FILTER_MODES
 from mrf_occupancy_ros.mapper import OnlineMapper
 from mrf_occupancy_ros.pipeline import FUTURE_POSE, ScanPipeline, pipeline_from_params
 
@@ -55,14 +59,38 @@ FUZZ = settings(
 )
 
 
-def pipeline() -> ScanPipeline:
+MAP_SETTINGS = [
+    {"filter_mode": mode, "output_mode": output, **kernel}
+    for mode in FILTER_MODES
+    for output in ("trinary", "scale")
+    for kernel in (
+        {},  # the paper's 3 x 3 kernel
+        {"kernel_size": 5},
+        {"kernel_mode": "exact", "sigma2": 1e-4, "exact_eps": 0.5},  # 1 x 1: the gate's margin exceeds r
+    )
+]
+"""Parameters of the map a stream is fuzzed with (filter mode, output, kernel radius 1 / 2 / 0)."""
+
+
+def pipeline(settings: dict[str, Any] | None = None) -> ScanPipeline:
     values = {**params.defaults(), "resolution": 0.1, "max_cells": MAX_CELLS, "pose_buffer_span": BUFFER_SPAN}
+    values |= settings or {}
     return pipeline_from_params(OnlineMapper(params.mapper_config(values)), values)
 
 
-def run_stream(stream: list[Event]) -> StreamRunner:
+def check_published_map(mapper: OnlineMapper) -> None:
+    """The map's values, refreshed scan by scan, are the filter mode's map of the final layers."""
+    output = mapper.config.output
+    expected = occupancy_values(
+        mapper.published_log_odds(), mapper.filtered_known, output.mode, output.occupied_thresh,
+        output.free_thresh,
+    )  # fmt: skip
+    assert np.array_equal(mapper.filtered_values, expected)
+
+
+def run_stream(stream: list[Event], settings: dict[str, Any] | None = None) -> StreamRunner:
     """The stream through a pipeline and (its valid pairs) a reference; both must end equal."""
-    under_test, reference, clock = pipeline(), pipeline(), [T0_NS]
+    under_test, reference, clock = pipeline(settings), pipeline(settings), [T0_NS]
 
     def send(topic: str, msg: Any, now: float) -> None:
         (under_test.add_scan_msg if topic == "scan" else under_test.add_pose_msg)(msg, now)
@@ -82,6 +110,7 @@ def run_stream(stream: list[Event]) -> StreamRunner:
     assert under_test.scans_waiting == 0
     assert fingerprint(under_test.mapper) == fingerprint(reference.mapper)
     assert under_test.stats.scans_integrated == reference.stats.scans_integrated
+    check_published_map(under_test.mapper)
     return runner
 
 
@@ -89,9 +118,9 @@ def test_streams_of_valid_and_malformed_messages() -> None:
     totals = {"messages": 0, "pairs": 0, "integrated": 0}
 
     @FUZZ
-    @given(st.lists(events(), min_size=30, max_size=80))
-    def check(stream: list[Event]) -> None:
-        runner = run_stream(stream)
+    @given(st.lists(events(), min_size=30, max_size=80), st.sampled_from(MAP_SETTINGS))
+    def check(stream: list[Event], settings: dict[str, Any]) -> None:
+        runner = run_stream(stream, settings)
         totals["messages"] += runner.outcome.messages
         totals["pairs"] += runner.outcome.pairs
         totals["integrated"] += runner.reference.stats.scans_integrated
