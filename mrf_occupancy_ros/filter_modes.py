@@ -117,11 +117,12 @@ def published_log_odds(
     for dy, dx in NEIGHBOUR_OFFSETS:
         touches_occupied |= at("occupied", dy, dx)
         touches_confident |= at("confident", dy, dx)
-    continues_a_line = np.zeros_like(occupied)
-    for dy, dx in LINE_OFFSETS:
-        continues_a_line |= at("not_seen_free", dy, dx) & at("not_seen_free", -dy, -dx)
-    structure = touches_occupied & continues_a_line if line_test else touches_occupied
-    kept = occupied & (confident | touches_confident | structure)
+    if line_test:
+        continues_a_line = np.zeros_like(occupied)
+        for dy, dx in LINE_OFFSETS:
+            continues_a_line |= at("not_seen_free", dy, dx) & at("not_seen_free", -dy, -dx)
+        touches_occupied &= continues_a_line
+    kept = occupied & (confident | touches_confident | touches_occupied)
     return np.where(kept, np.maximum(filtered, gate.kept_floor), filtered)
 
 
@@ -146,25 +147,19 @@ def published_at(
     occupied = np.flatnonzero(observed[cells] & (centre > gate.occupied_above))
     candidates = cells[occupied]
 
-    def neighbour(dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:
-        """(observed, L) of each candidate's neighbour at offset (dy, dx)."""
-        index = candidates + (dy * width + dx)
-        return observed[index], raw[index]
-
-    def not_seen_free(dy: int, dx: int) -> np.ndarray:
-        seen, log_odds_there = neighbour(dy, dx)
-        return ~seen | (log_odds_there >= gate.seen_free_below)
-
     kept = centre[occupied] > gate.confident_above
     supported = np.zeros_like(kept)
+    not_seen_free = {}  # by offset: each candidate's neighbour there is not seen free
     for dy, dx in NEIGHBOUR_OFFSETS:
-        seen, log_odds_there = neighbour(dy, dx)
+        index = candidates + (dy * width + dx)
+        seen, log_odds_there = observed[index], raw[index]
         occupied_there = seen & (log_odds_there > gate.occupied_above)
         supported |= occupied_there
         kept |= occupied_there & (log_odds_there > gate.confident_above)
+        not_seen_free[dy, dx] = ~seen | (log_odds_there >= gate.seen_free_below)
     continues_a_line = np.zeros_like(kept)
     for dy, dx in LINE_OFFSETS:
-        continues_a_line |= not_seen_free(dy, dx) & not_seen_free(-dy, -dx)
+        continues_a_line |= not_seen_free[dy, dx] & not_seen_free[-dy, -dx]
     chosen = occupied[kept | (supported & continues_a_line)]
     value[chosen] = np.maximum(value[chosen], gate.kept_floor)
     return value
