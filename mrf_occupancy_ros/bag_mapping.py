@@ -1,17 +1,16 @@
 """Mapping recorded bags offline through the node's own path (pipeline.ScanPipeline).
 
-Each bag is read in log-time order; its scans and poses go through ScanPipeline with the
-bag's log time as the clock, exactly as the node handles live messages with its clock.
-Every bag gets its own synchroniser, so poses of one recording never pair with scans of
-another. Without clamping, every bag is mapped into a mapper of its own and the maps are
-summed (L = sum L_k and F = sum F_k, since both the log-odds update and the filter are
-additive), in bag order, so mapping bags in parallel processes gives bit-for-bit the same
-result as mapping them one after another. With clamping the sum is not additive and the
-bags are mapped in order into one mapper.
-
-``MapTimeline`` records the maps as the node would publish them: on a clock of
-``publish_period`` seconds of bag time, only when the map changed, stamped with the
-newest integrated scan.
+Each bag is read in log-time order as bag_plan chose: its scans, and its pose topic or
+its transforms, go through ScanPipeline with the bag's clock (log time plus the scans'
+clock offset) as the clock, exactly as the node handles live messages with its own.
+Transforms valid at any time are fed first; transforms and poses recorded on another
+clock get their stamps shifted as planned. Every bag gets its own synchroniser, so poses
+of one recording never pair with scans of another. Without clamping, every bag is mapped
+into a mapper of its own and the maps are summed (L = sum L_k and F = sum F_k, since both
+the log-odds update and the filter are additive), in bag order, so mapping bags in
+parallel processes gives bit-for-bit the same result as mapping them one after another.
+With clamping the sum is not additive and the bags are mapped in order into one mapper.
+maps.mcap is written by map_timeline.MapTimeline.
 """
 
 from __future__ import annotations
@@ -29,67 +28,20 @@ from typing import Any
 
 import numpy as np
 
-from .bag_io import (
-    LASER_SCAN,
-    LATCHED_QOS,
-    OCCUPANCY_GRID,
-    BagReader,
-    BagWriter,
-    grid_values,
-    mcap_file,
-    occupancy_grid,
-)
+from .bag_io import BagReader
+from .bag_messages import NS, grid_values
+from .bag_plan import BagPlan
+from .bag_writer import mcap_file
+from .frame_tree import FrameTree
+from .map_timeline import MapTimeline
 from .mapper import InsertResult, MapperConfig, OnlineMapper
-from .messages import POSE_TYPES
+from .messages import frame_id
 from .metrics import ScanView, truth_from_grid
-from .params import Value, mapper_config
-from .pipeline import PipelineStats, ScanPipeline, pipeline_from_params
+from .params import Value, laser_offset, mapper_config
+from .pipeline import PipelineStats, ScanPipeline, pipeline_from_params, topic_poses
+from .pose_sync import PoseSource, TfPoses
 from .scan import LaserScan, Pose2D
 from .worlds import World
-
-DEFAULT_POSE_TOPICS = ("/pose", "/odom")
-"""Pose topics tried in this order when none is given."""
-
-
-class ReplayError(Exception):
-    """A bag or option replay cannot use (message: one line)."""
-
-
-@dataclass(frozen=True)
-class BagPlan:
-    """A bag checked for replay: the topics to read and their types."""
-
-    path: Path
-    scan_topic: str
-    pose_topic: str
-    pose_type: str
-    truth_topic: str | None
-    scan_count: int
-
-
-def plan_bag(path: Path, scan_topic: str, pose_topic: str | None, truth_topic: str) -> BagPlan:
-    """Open the bag and check its topics; raises ReplayError or bag_io.BagError."""
-    with BagReader(path) as reader:
-        topics = reader.topics
-        listing = ", ".join(sorted(topics)) or "none"
-        if scan_topic not in topics:
-            raise ReplayError(f"{path}: no topic {scan_topic} (topics: {listing})")
-        if topics[scan_topic] != LASER_SCAN:
-            raise ReplayError(f"{path}: {scan_topic} is {topics[scan_topic]}, not {LASER_SCAN}")
-        if pose_topic is None:
-            pose_topic = next((t for t in DEFAULT_POSE_TOPICS if t in topics), DEFAULT_POSE_TOPICS[0])
-        if pose_topic not in topics:
-            raise ReplayError(f"{path}: no topic {pose_topic} (topics: {listing})")
-        if topics[pose_topic] not in POSE_TYPES:
-            raise ReplayError(
-                f"{path}: {pose_topic} is {topics[pose_topic]}, not one of {', '.join(POSE_TYPES)}"
-            )
-        truth = truth_topic if truth_topic in topics else None
-        if truth is not None and topics[truth] != OCCUPANCY_GRID:
-            raise ReplayError(f"{path}: {truth} is {topics[truth]}, not {OCCUPANCY_GRID}")
-        return BagPlan(
-            path, scan_topic, pose_topic, topics[pose_topic], truth, reader.message_count([scan_topic])
-        )
 
 
 class TrackedMapper(OnlineMapper):
@@ -126,21 +78,43 @@ def add_maps(target: OnlineMapper, source: OnlineMapper) -> None:
     target.set_output(target.config.output)  # recompute the OccupancyGrid values
 
 
+def pose_source(plan: BagPlan, values: dict[str, Value]) -> PoseSource:
+    """What places the plan's scans: its pose topic, or the bag's transforms."""
+    span, tolerance = float(values["pose_buffer_span"]), float(values["pose_tolerance"])
+    if plan.pose_topic is not None:
+        tree = FrameTree(span) if plan.base_frame else None
+        return topic_poses(values, tree=tree, base_frame=plan.base_frame or "base_link")
+    return TfPoses(FrameTree(span), plan.fixed_frame, tolerance, plan.base_frame, laser_offset(values))
+
+
+def bag_pipeline(plan: BagPlan, mapper: OnlineMapper, values: dict[str, Value]) -> ScanPipeline:
+    """The pipeline that maps ``plan``'s bag into ``mapper``, in the plan's fixed frame."""
+    return pipeline_from_params(mapper, values, pose_source(plan, values), plan.fixed_frame)
+
+
+def _retime(header: Any, shift_ns: int) -> None:
+    """Move a message header's stamp by ``shift_ns`` (onto the scans' clock)."""
+    stamp = header.stamp
+    total = int(stamp.sec) * NS + int(stamp.nanosec) + shift_ns
+    header.stamp = type(stamp)(sec=total // NS, nanosec=total % NS)
+
+
 @dataclass
 class BagRun:
-    """The outcome of mapping one bag."""
+    """The outcome of mapping one bag; ``seconds`` excludes writing the timeline."""
 
     plan: BagPlan
     stats: PipelineStats
     mapper: TrackedMapper
     truth: World | None = None
+    truth_frame: str | None = None
     seconds: float = 0.0
     first_ns: int | None = None
     last_ns: int | None = None
 
 
 @dataclass
-class MapSource:
+class BagMaps:
     """What the node would be publishing while bag ``index`` plays: the sum of the maps
     of the bags before it (``base``, None for the first) and the current mapper."""
 
@@ -168,102 +142,79 @@ class MapSource:
         return combined
 
 
-class MapTimeline:
-    """``/map`` and ``/map_raw`` OccupancyGrids on the node's publish clock, into a bag.
-
-    The replay clock is bag time; each further bag continues one period after the last.
-    """
-
-    def __init__(self, writer: BagWriter, period: float, frame: str):
-        self.writer = writer
-        self.period_ns = max(1, round(period * 1e9))
-        self.frame = frame
-        self._next_tick: int | None = None
-        self._shift = 0  # replay clock minus bag time, ns
-        self._end = 0
-        self._published: object = None
-        self.count = 0
-
-    def start_bag(self, first_ns: int) -> None:
-        """Continue the clock with a bag whose first message is at ``first_ns``."""
-        if self._next_tick is None:
-            self._next_tick = first_ns + self.period_ns
-        else:
-            self._shift = self._end + self.period_ns - first_ns
-
-    def advance(self, log_ns: int, source: MapSource) -> None:
-        """Fire the tick due at or before bag time ``log_ns``, if any."""
-        clock = log_ns + self._shift
-        self._end = max(self._end, clock)
-        if self._next_tick is not None and clock >= self._next_tick:
-            self._publish(self._next_tick, source)
-            self._next_tick += ((clock - self._next_tick) // self.period_ns + 1) * self.period_ns
-
-    def finish(self, source: MapSource) -> None:
-        """Fire the tick after the last message."""
-        if self._next_tick is not None:
-            self._publish(max(self._next_tick, self._end), source)
-
-    def _publish(self, tick_ns: int, source: MapSource) -> None:
-        stamp = source.stamp_ns
-        if source.revision == self._published or stamp is None:
-            return
-        self._published = source.revision
-        maps = source.maps()
-        for topic, values in (("/map", maps.filtered_values), ("/map_raw", maps.raw_values)):
-            grid = occupancy_grid(stamp, self.frame, values, maps.resolution, maps.origin)
-            self.writer.write(topic, grid, log_time_ns=tick_ns, qos=LATCHED_QOS)
-            self.count += 1
-
-
 def map_bag(
     plan: BagPlan,
     pipeline: ScanPipeline,
     timeline: MapTimeline | None = None,
-    source: MapSource | None = None,
+    source: BagMaps | None = None,
     progress: Callable[[PipelineStats], None] | None = None,
 ) -> BagRun:
-    """Feed one bag's scans and poses, in log-time order, through ``pipeline`` (whose mapper
-    is a TrackedMapper) with log time as the clock; ``source`` is what ``timeline`` records."""
+    """Feed one bag's messages, in log-time order, through ``pipeline`` (whose mapper is a
+    TrackedMapper) with the bag's clock; ``source`` is what ``timeline`` records."""
     mapper = pipeline.mapper
     assert isinstance(mapper, TrackedMapper)
     run = BagRun(plan, pipeline.stats, mapper)
-    topics = [plan.scan_topic, plan.pose_topic, *([plan.truth_topic] if plan.truth_topic else [])]
+    scans = set(plan.scan_topics)
+    topics = [*plan.scan_topics, *(t for t in (plan.pose_topic, plan.truth_topic) if t)]
+    pose_shift = plan.clock_shifts_ns.get(plan.pose_topic or "", 0)
+    transforms, pending = plan.transforms, 0
+
+    def clock(log_ns: int) -> float:
+        return (log_ns + plan.clock_offset_ns) * 1e-9
+
+    def transforms_until(log_ns: int) -> None:
+        """Feed the planned transforms logged at or before ``log_ns``."""
+        nonlocal pending
+        while pending < len(transforms) and transforms[pending][0] <= log_ns:
+            logged, sample = transforms[pending]
+            pipeline.add_transform_samples([sample], clock(logged), static=False)
+            pending += 1
+
     started = time.perf_counter()
+    written = timeline.seconds if timeline is not None else 0.0
     with BagReader(plan.path) as reader:
         for message in reader.messages(topics):
             log_ns = message.log_time_ns
+            now = clock(log_ns)
             if run.first_ns is None:
                 run.first_ns = log_ns
                 if timeline is not None:
                     timeline.start_bag(log_ns)
+                if plan.timeless:
+                    pipeline.add_transform_samples(list(plan.timeless), now, static=True)
             run.last_ns = log_ns
+            transforms_until(log_ns)
             if timeline is not None and source is not None:
                 timeline.advance(log_ns, source)
-            now = log_ns * 1e-9
-            if message.topic == plan.scan_topic:
+            if message.topic in scans:
                 pipeline.add_scan_msg(message.message, now)
                 if progress is not None:
                     progress(pipeline.stats)
             elif message.topic == plan.pose_topic:
+                if pose_shift:
+                    _retime(message.message.header, pose_shift)
                 pipeline.add_pose_msg(message.message, now)
             elif run.truth is None:
                 info = message.message.info
                 origin = (info.origin.position.x, info.origin.position.y)
                 run.truth = truth_from_grid(grid_values(message.message), info.resolution, origin)
+                run.truth_frame = frame_id(message.message)
+    transforms_until(transforms[-1][0] if transforms else 0)
     pipeline.flush()
-    run.seconds = time.perf_counter() - started
+    written = (timeline.seconds if timeline is not None else 0.0) - written
+    run.seconds = time.perf_counter() - started - written
     return run
 
 
 def _map_bag_alone(plan: BagPlan, values: dict[str, Value], track: bool) -> BagRun:
     """map_bag into a fresh mapper (the work of one parallel job)."""
-    return map_bag(plan, pipeline_from_params(TrackedMapper(mapper_config(values), track), values))
+    return map_bag(plan, bag_pipeline(plan, TrackedMapper(mapper_config(values), track), values))
 
 
 @dataclass
 class MappingResult:
-    """The maps of all bags and how they were made."""
+    """The maps of all bags and how they were made; ``seconds`` is the mapping time,
+    ``timeline_seconds`` the time spent writing maps.mcap."""
 
     mapper: OnlineMapper
     runs: list[BagRun]
@@ -272,6 +223,7 @@ class MappingResult:
     combine: str
     seconds: float
     timeline_messages: int = 0
+    timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
 
 
@@ -281,16 +233,23 @@ def map_bags(
     jobs: int = 1,
     timeline_path: Path | None = None,
     progress: Callable[[int], None] | None = None,
+    timeline_period: float | None = None,
 ) -> MappingResult:
-    """Map every bag into one map (see the module docstring for how bags combine);
-    ``progress`` is called with the number of scans read so far."""
+    """Map every bag into one map (see the module docstring for how bags combine) and,
+    with ``timeline_path``, write maps.mcap there (the final maps, and the published ones
+    every ``timeline_period`` s of bag time if given); ``progress`` is called with the
+    number of scans read so far."""
     config = mapper_config(values)
     with ExitStack() as stack:
         timeline = None
         if timeline_path is not None:
             writer = stack.enter_context(mcap_file(timeline_path))
-            timeline = MapTimeline(writer, float(values["publish_period"]), str(values["map_frame"]))
-        return _map_bags(plans, values, config, jobs, timeline, progress)
+            timeline = MapTimeline(writer, timeline_period, plans[0].fixed_frame)
+        result = _map_bags(plans, values, config, jobs, timeline, progress)
+        closing = time.perf_counter()
+    if timeline is not None:
+        result.timeline_seconds = timeline.seconds + time.perf_counter() - closing
+    return result
 
 
 def _map_bags(
@@ -304,6 +263,9 @@ def _map_bags(
     track = any(plan.truth_topic for plan in plans)
     started = time.perf_counter()
     notes: list[str] = []
+    frames = sorted({plan.fixed_frame for plan in plans})
+    if len(frames) > 1:
+        notes.append(f"the bags are mapped in different fixed frames ({', '.join(frames)}), summed as one")
     if config.clamp and jobs > 1 and len(plans) > 1:
         notes.append("clamping is on, so the maps of the bags do not add up: mapped in order in one process")
     parallel = jobs > 1 and len(plans) > 1 and not config.clamp
@@ -325,16 +287,17 @@ def _map_bags(
             add_maps(combined, run.mapper)
         combine = f"sum of {len(plans)} per-bag maps, mapped by {min(jobs, len(plans))} parallel processes"
         if timeline is not None:
-            notes.append("--jobs: maps.mcap holds the final maps only")
+            if timeline.period_ns is not None:
+                notes.append("--jobs: maps.mcap holds the final maps only")
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
-            timeline.finish(MapSource(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
+            timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
         shared = TrackedMapper(config, track) if config.clamp else None
         combined = None
         for index, plan in enumerate(plans):
             mapper = shared or TrackedMapper(config, track)
-            pipeline = pipeline_from_params(mapper, values)
-            source = MapSource(index, mapper, pipeline.stats, None if shared else combined, _newest(runs))
+            pipeline = bag_pipeline(plan, mapper, values)
+            source = BagMaps(index, mapper, pipeline.stats, None if shared else combined, _newest(runs))
             done = sum(run.stats.scans_received for run in runs)
             on_scan = (
                 None if progress is None else (lambda stats, done=done: progress(done + stats.scans_received))
@@ -356,9 +319,14 @@ def _map_bags(
     assert combined is not None
     mappers = {id(run.mapper): run.mapper for run in runs}.values()
     views = [view for mapper in mappers for view in mapper.views]
-    truth = next((run.truth for run in runs if run.truth is not None), None)
-    seconds = time.perf_counter() - started
-    return MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes)
+    truth_run = next((run for run in runs if run.truth is not None), None)
+    truth = None if truth_run is None else truth_run.truth
+    if truth_run is not None and truth_run.truth_frame != truth_run.plan.fixed_frame:
+        frames = f"the ground truth is in {truth_run.truth_frame}, the maps in {truth_run.plan.fixed_frame}"
+        notes.append(f"no metrics: {frames}")
+        truth = None
+    seconds = time.perf_counter() - started - (timeline.seconds if timeline is not None else 0.0)
+    return MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
 
 
 def _newest(runs: list[BagRun]) -> int | None:

@@ -12,6 +12,14 @@ Line formats (fields separated by spaces):
 Readings at the log's no-return sentinel (the largest reading in the log, e.g. 81.9 m for
 SICK lasers) or above a given threshold become +inf, as REP 117 says. Other messages are
 counted and ignored; a malformed laser line is counted, never fatal.
+
+Stamps: the ipc_timestamp column, unless it is unusable as ROS time (a stamp zero or
+negative, beyond builtin_interfaces/Time's int32 seconds, or out of file order more than
+a few small glitches, as in logs whose clock was unset or wrapped at 2^32 s); then the
+logger_timestamp column, if usable; else stamps synthesised in file order,
+NOMINAL_PERIOD apart. A few stamps slightly earlier than the one before (the Intel lab
+log has 4, up to 0.86 s back) are moved up to it, then spread with the repeated ones.
+``stamp_note`` says what was done.
 """
 
 from __future__ import annotations
@@ -31,8 +39,17 @@ from .scan import Pose2D
 SENTINEL_MARGIN = 0.05
 """Readings within this many metres of the log's largest reading are no-return."""
 LASER_MESSAGES = ("FLASER", "ROBOTLASER1")
-MAX_STAMP = 9.2e9
-"""Largest stamp in seconds that fits int64 nanoseconds (year 2262)."""
+MAX_STAMP = 2.0**31 - 1.0
+"""Largest stamp in seconds builtin_interfaces/Time holds (int32 seconds: year 2038)."""
+NOMINAL_PERIOD = 0.2
+"""Seconds between synthesised stamps (a SICK laser logged at 5 Hz)."""
+NOMINAL_START = 1.0
+"""The first synthesised stamp (s); a zero stamp means "unset" in ROS."""
+STAMP_COLUMNS = ("ipc_timestamp", "logger_timestamp")
+GLITCH_SHARE = 0.01
+"""Largest share of stamps earlier than the one before that a usable column may have..."""
+GLITCH_SECONDS = 5.0
+"""...and the most seconds each may go back."""
 
 
 class CarmenError(ValueError):
@@ -65,11 +82,13 @@ class CarmenLog:
     no_return_above: float = math.inf
     no_return_readings: int = 0
     retimed: int = 0  # scans whose stamp repeated an earlier one and was spread out
+    stamp_source: str = STAMP_COLUMNS[0]  # a column name, or "synthesised"
+    stamp_note: str | None = None  # one line on why the stamps are not the ipc_timestamp column
 
 
 @dataclass(frozen=True)
 class _RawScan:
-    stamp: float
+    stamps: tuple[float, float]  # ipc_timestamp, logger_timestamp (NaN if not a number)
     ranges: np.ndarray
     angle_min: float
     angle_increment: float
@@ -116,7 +135,9 @@ def parse_log(lines: Iterable[str], no_return_above: float | None = None) -> Car
     threshold = no_return_above if no_return_above is not None else largest - SENTINEL_MARGIN
     log.no_return_above = threshold
     limit = threshold if math.isfinite(threshold) else largest  # every scan's range_max
-    stamps, log.retimed = spread_repeated_stamps(np.array([scan.stamp for scan in raw]))
+    columns = np.array([scan.stamps for scan in raw], dtype=np.float64).reshape(-1, 2)
+    chosen, log.stamp_source, log.stamp_note = choose_stamps(columns)
+    stamps, log.retimed = spread_repeated_stamps(chosen)
     for scan, stamp in zip(raw, stamps.tolist(), strict=True):
         ranges = scan.ranges.copy()
         no_return = ranges > threshold
@@ -127,6 +148,47 @@ def parse_log(lines: Iterable[str], no_return_above: float | None = None) -> Car
             CarmenScan(stamp, ranges, scan.angle_min, scan.angle_increment, range_max, scan.pose)
         )
     return log
+
+
+def stamp_problem(column: np.ndarray) -> str | None:
+    """Why a column of stamps (s, file order) cannot be ROS time, or None if it can."""
+    if column.size == 0:
+        return None
+    if not np.all(np.isfinite(column)):
+        return "not all numbers"
+    if np.all(column == 0.0):
+        return "all zero"
+    if np.any(column <= 0.0):
+        return f"{np.count_nonzero(column <= 0.0)} zero or negative"
+    if np.any(column > MAX_STAMP):
+        return f"{np.count_nonzero(column > MAX_STAMP)} beyond ROS time (2^31 s)"
+    back = -np.diff(column)
+    glitches = back[back > 0.0]
+    if glitches.size > GLITCH_SHARE * column.size or np.any(glitches > GLITCH_SECONDS):
+        return f"{glitches.size} out of file order, up to {glitches.max():.3g} s back"
+    return None
+
+
+def choose_stamps(columns: np.ndarray) -> tuple[np.ndarray, str, str | None]:
+    """The stamps to use from the (n, 2) ipc / logger columns, in file order: (stamps,
+    their source, a note saying what was done, or None for the ipc column as it is)."""
+    problems = []
+    for index, name in enumerate(STAMP_COLUMNS):
+        column = columns[:, index]
+        problem = stamp_problem(column)
+        if problem is None:
+            notes = [f"{'; '.join(problems)}: using {name}"] if problems else []
+            glitches = int(np.count_nonzero(np.diff(column) < 0.0))
+            if glitches:
+                back = float(np.max(-np.diff(column)))
+                notes.append(
+                    f"{name}: {glitches} stamps before the one before them (by {back:.3g} s at most) moved up"
+                )
+            return np.maximum.accumulate(column), name, "; ".join(notes) or None
+        problems.append(f"{name} unusable ({problem})")
+    synthesised = NOMINAL_START + NOMINAL_PERIOD * np.arange(columns.shape[0])
+    note = f"{'; '.join(problems)}: stamps synthesised in file order, {NOMINAL_PERIOD} s apart"
+    return synthesised, "synthesised", note
 
 
 def spread_repeated_stamps(stamps: np.ndarray) -> tuple[np.ndarray, int]:
@@ -162,9 +224,13 @@ def _floats(fields: list[str]) -> np.ndarray | None:
     return values if np.all(np.isfinite(values)) else None
 
 
-def _usable_stamp(stamp: float) -> bool:
-    """A stamp a bag can hold: positive and within int64 nanoseconds."""
-    return 0.0 < stamp < MAX_STAMP
+def _number(text: str) -> float:
+    """A stamp field as a float; NaN if it is not a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        return math.nan
+    return value if math.isfinite(value) else math.nan
 
 
 def _parse_flaser(fields: list[str]) -> _RawScan | None:
@@ -174,16 +240,14 @@ def _parse_flaser(fields: list[str]) -> _RawScan | None:
         return None
     if count < 2 or len(fields) != count + 11:
         return None
-    numbers = _floats(fields[2 : count + 9])  # ranges, pose, odometry, ipc_timestamp
+    numbers = _floats(fields[2 : count + 8])  # ranges, pose, odometry
     if numbers is None:
         return None
     ranges = numbers[:count].astype(np.float32)
     x, y, theta = numbers[count : count + 3]
-    stamp = numbers[-1]
-    if not _usable_stamp(stamp):
-        return None
+    stamps = (_number(fields[count + 8]), _number(fields[count + 10]))
     increment = math.pi / (count - 1)
-    return _RawScan(stamp, ranges, -math.pi / 2, increment, math.inf, Pose2D(x, y, theta))
+    return _RawScan(stamps, ranges, -math.pi / 2, increment, math.inf, Pose2D(x, y, theta))
 
 
 def _parse_robotlaser(fields: list[str]) -> _RawScan | None:
@@ -196,14 +260,13 @@ def _parse_robotlaser(fields: list[str]) -> _RawScan | None:
     if count < 2 or len(fields) != tail + 14:
         return None
     header = _floats(fields[2:7])
-    numbers = _floats(fields[9 : 9 + count] + fields[tail : tail + 3] + [fields[tail + 11]])
+    numbers = _floats(fields[9 : 9 + count] + fields[tail : tail + 3])
     if header is None or numbers is None:
         return None
     start_angle, _fov, resolution, max_range, _accuracy = header
     ranges = numbers[:count].astype(np.float32)
     x, y, theta = numbers[count : count + 3]
-    if not _usable_stamp(numbers[-1]):
-        return None
+    stamps = (_number(fields[tail + 11]), _number(fields[tail + 13]))
     return _RawScan(
-        numbers[-1], ranges, float(start_angle), float(resolution), float(max_range), Pose2D(x, y, theta)
+        stamps, ranges, float(start_angle), float(resolution), float(max_range), Pose2D(x, y, theta)
     )

@@ -6,7 +6,8 @@ Each laser line becomes ``/scan`` (sensor_msgs/LaserScan, frame ``laser``, the l
 of view, stamps from the log) and ``/pose`` (geometry_msgs/PoseStamped of the laser, frame
 ``map``, the same stamp, logged 1 ns before its scan so a reader meets it first). The
 pose is the laser's own, so replay with laser_x = laser_y = laser_yaw = 0. No-return
-readings become +inf (REP 117). Malformed lines are counted and reported, never fatal.
+readings become +inf (REP 117). Malformed lines are counted and reported, never fatal;
+stamps that ROS time cannot hold are replaced as carmen.choose_stamps says, in one line.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .bag_io import STORAGES, BagError, BagWriter, pose_stamped
+from .bag_io import BagError
+from .bag_messages import pose_stamped
+from .bag_writer import STORAGES, BagWriter
 from .carmen import CarmenError, CarmenLog, parse_log, read_lines
 
 NS = 1_000_000_000
@@ -88,6 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     except (CarmenError, BagError, OSError) as error:
         print(f"mrf_import_carmen: {args.log}: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("mrf_import_carmen: interrupted", file=sys.stderr)
+        return 130
+    if log.stamp_note:
+        print(f"mrf_import_carmen: note: {args.log.name}: {log.stamp_note}", file=sys.stderr)
     print(
         f"{result.scans} scans written to {args.out}; {result.malformed} malformed lines skipped; "
         f"{result.no_return_readings} readings above {result.no_return_above:.2f} m are no-return"

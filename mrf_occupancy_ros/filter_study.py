@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from .bag_io import BagError
-from .bag_mapping import MappingResult, ReplayError, map_bags, plan_bag
+from .bag_mapping import MappingResult, map_bags
+from .bag_plan import PlanOptions, ReplayError, plan_bag
 from .carmen import CarmenError, parse_log, read_lines
 from .carmen_import import import_log
 from .conversions import occupancy_values, probability
@@ -103,7 +104,7 @@ def simulated_world(name: str, repeats: int, figure: Path | None = None) -> dict
     with ``figure``, a PNG there of its truth, raw, paper and gated maps (modes_figure)."""
     bag, params_path = bundled_bag(name)
     values = load_params_file(params_path)
-    plan = plan_bag(bag, "/scan", None, "/ground_truth")
+    plan = plan_bag(bag)
 
     def run(variant: Variant) -> tuple[OnlineMapper, list[float]]:
         result = map_bags([plan], {**values, **variant.params()})
@@ -140,7 +141,7 @@ def seed_runs(name: str, seeds: int, workdir: Path) -> list[dict[str, dict[str, 
     for seed in range(1, seeds + 1):
         bag = workdir / f"{name}-{seed}"
         simulate(name, bag, seed=seed)
-        result = map_bags([plan_bag(bag, "/scan", None, "/ground_truth")], values)
+        result = map_bags([plan_bag(bag)], values)
         assert result.truth is not None
         truth, seen, mapper = result.truth, visibility(result.truth, result.views), result.mapper
         run = {"raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw)}
@@ -155,7 +156,7 @@ def real_log(path: Path, values: dict[str, Value], workdir: Path) -> dict[str, A
     log = parse_log(read_lines(path))
     bag = workdir / path.name.split(".")[0]
     import_log(log, bag)
-    plan = plan_bag(bag, "/scan", "/pose", "/ground_truth")
+    plan = plan_bag(bag, PlanOptions(pose_topic="/pose"))
     endpoints = log_endpoints(log, float(values["max_range"]) or np.inf)
     mapper = map_bags([plan], values).mapper
 

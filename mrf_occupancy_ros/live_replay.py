@@ -3,12 +3,13 @@
 The node runs as a subprocess (the installed ``mrf_mapper``, found as ``ros2 run`` finds
 it: see find_mapper) with the replay's parameters in a
 params file written to the output folder. The bag's scans and poses are published on
-``/scan`` and ``/pose``, as the serialised bytes stored in the bag, in recorded order and
-keeping their timing (divided by ``--rate``). Everything the node publishes on ``/map``
-and ``/map_raw`` is recorded into maps.mcap (log time = receive time). When the node's
-/diagnostics report every scan resolved and one more publish period has passed, the node
-is stopped with SIGINT; its last maps are the result. The bag is also mapped offline, and
-the summary says whether both agree cell for cell.
+``/scan`` and ``/pose``, serialised as ROS 2 CDR (the bytes stored in a rosbag2, converted
+from a ROS 1 bag), in recorded order and keeping their timing (divided by ``--rate``). The
+node's last ``/map`` and ``/map_raw`` go into maps.mcap, and with ``--timeline`` all it
+published (log time = receive time). When the node's /diagnostics report every scan
+resolved and one more publish period has passed, the node is stopped with SIGINT; its last
+maps are the result. The bag is also mapped offline, and the summary says whether both
+agree cell for cell.
 
 DDS stays on the caller's ROS_DOMAIN_ID, on this machine unless
 ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
@@ -31,8 +32,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .bag_io import LATCHED_QOS, OCCUPANCY_GRID, BagReader, mcap_file
-from .bag_mapping import BagPlan, ReplayError, map_bags
+from .bag_io import BagReader
+from .bag_mapping import map_bags
+from .bag_messages import OCCUPANCY_GRID
+from .bag_plan import BagPlan, ReplayError
+from .bag_writer import LATCHED_QOS, mcap_file
 from .metrics import ScanView
 from .params import NODE_NAME, Value
 from .replay_outputs import FinalMaps
@@ -101,6 +105,11 @@ class _Recorder:
     def latest(self, topic: str) -> bytes | None:
         return next((data for name, _, data in reversed(self.maps) if name == topic), None)
 
+    def final_pair(self) -> list[tuple[str, int, bytes]]:
+        """The last /map and /map_raw received (as recorded)."""
+        last = {name: record for record in self.maps for name in [record[0]]}
+        return sorted(last.values(), key=lambda record: record[1])
+
     def pair_complete(self) -> bool:
         """The newest /map and /map_raw are of the same publication (one header stamp)."""
         return "/map" in self.stamps and self.stamps.get("/map") == self.stamps.get("/map_raw")
@@ -110,14 +119,18 @@ def live_replay(
     plans: list[BagPlan], values: dict[str, Value], args: argparse.Namespace, out: Path
 ) -> tuple[dict[str, Any], FinalMaps, World | None, list[ScanView]]:
     """Map ``plans[0]`` through the node; (summary, its final maps, truth, scan views)."""
-    if len(plans) != 1:
-        raise ReplayError("--live replays one bag at a time")
-    plan = plans[0]
+    (plan,) = plans
+    if plan.pose_topic is None or plan.base_frame is not None or len(plan.scan_topics) > 1:
+        raise ReplayError(
+            f"--live maps one scan topic with a pose topic and laser_x/y/yaw; {plan.pose_source}"
+        )
+    if plan.clock_shifts_ns:
+        raise ReplayError(f"--live: {plan.pose_topic} is on another clock than the scans")
     executable = find_mapper()
     offline = map_bags(plans, values)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     params_path = out / "mrf_mapper_params.yaml"
-    node_values = {**values, "pose_type": plan.pose_type}
+    node_values = {**values, "pose_type": plan.pose_type, "map_frame": plan.fixed_frame}
     params_path.write_text(yaml.safe_dump({NODE_NAME: {"ros__parameters": node_values}}, sort_keys=False))
     log_path = out / "mrf_mapper.log"
     recorder = _Recorder(_decode_grid)
@@ -128,9 +141,12 @@ def live_replay(
             sent, seconds = _play(plan, values, args.rate, process, recorder, log_path)
         finally:
             exit_code = _stop(process)
+    writing = time.perf_counter()
     with mcap_file(out / "maps.mcap") as writer:
-        for topic, receive_ns, data in recorder.maps:
+        kept = recorder.maps if args.timeline is not None else recorder.final_pair()
+        for topic, receive_ns, data in kept:
             writer.write_serialized(topic, OCCUPANCY_GRID, receive_ns, data, LATCHED_QOS)
+    writing = time.perf_counter() - writing
     maps = _final_maps(recorder, float(values["resolution"]))
     received = recorder.count("scans_received")
     if received < sent["scans"]:
@@ -147,14 +163,19 @@ def live_replay(
         print("mrf_replay: note: the node's final maps differ from the offline ones", file=sys.stderr)
     summary = {
         "mode": "live",
+        "fixed_frame": plan.fixed_frame,
+        "scan_topic": plan.scan_topic,
+        "pose_source": plan.pose_source,
         "bags": [{"path": str(plan.path), "scan_topic": plan.scan_topic, "pose_topic": plan.pose_topic}],
         "scans_read": sent["scans"],
         "scans_integrated": recorder.count("scans_integrated"),
         "scans_rejected": _reasons(recorder.diagnostics, "scans_rejected."),
         "poses_read": sent["poses"],
         "poses_rejected": _reasons(recorder.diagnostics, "poses_rejected."),
-        "wall_seconds": round(seconds, 4),
+        "mapping_seconds": round(seconds, 4),
+        "writing_seconds": round(writing, 4),
         "scans_per_second": round(sent["scans"] / seconds, 1) if seconds > 0 else None,
+        "timeline_messages": len(kept),
         "live": {
             "node": str(executable),
             "node_exit_code": exit_code,
@@ -236,7 +257,7 @@ def _play(
         started = time.monotonic()
         with BagReader(plan.path) as reader:
             first_ns: int | None = None
-            for topic, log_ns, data in reader.raw_messages([plan.scan_topic, plan.pose_topic]):
+            for topic, _, log_ns, data in reader.cdr_messages([plan.scan_topic, plan.pose_topic]):
                 first_ns = log_ns if first_ns is None else first_ns
                 delay = started + (log_ns - first_ns) * 1e-9 / rate - time.monotonic()
                 if delay > 0:

@@ -1,4 +1,5 @@
-"""Reading LaserScan and pose messages into core types, for rclpy and rosbags alike.
+"""Reading LaserScan, pose and transform messages into core types, for rclpy and rosbags
+alike (ROS 1 messages read from bags too: their stamps are sec / nanosec as well).
 
 Functions read attributes only (no rclpy import), so the node's messages and the message
 objects rosbags deserialises from a bag go through the same code.
@@ -7,10 +8,12 @@ objects rosbags deserialises from a bag go through the same code.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .frame_tree import Rigid
 from .scan import BAD_POSE, LaserScan, Pose2D, ScanRejected
 
 POSE_TYPES = (
@@ -21,6 +24,17 @@ POSE_TYPES = (
 
 ZERO_STAMP = "zero_stamp"
 WRONG_FRAME = "wrong_frame"
+BAD_TRANSFORM = "bad_transform"
+
+
+@dataclass(frozen=True)
+class TransformSample:
+    """One transform of a TFMessage: ``child`` in ``parent`` at ``stamp`` (s)."""
+
+    parent: str
+    child: str
+    stamp: float
+    value: Rigid
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -95,3 +109,26 @@ def check_frame(msg: Any, expected: str) -> None:
     frame = msg.header.frame_id.lstrip("/")
     if frame != expected.lstrip("/"):
         raise ScanRejected(WRONG_FRAME, f"frame '{msg.header.frame_id}' is not '{expected}'")
+
+
+def frame_id(msg: Any) -> str:
+    """The header's frame id without the leading '/' ROS 1 frames often have."""
+    return str(msg.header.frame_id).lstrip("/")
+
+
+def transform_from_msg(transform: Any, static: bool = False) -> TransformSample:
+    """A geometry_msgs/TransformStamped; a zero stamp is accepted only for a static one."""
+    parent, child = frame_id(transform), str(transform.child_frame_id).lstrip("/")
+    if not parent or not child:
+        raise ScanRejected(BAD_TRANSFORM, f"frames '{parent}' -> '{child}' are not both named")
+    stamp = transform.header.stamp
+    if not static and stamp.sec == 0 and stamp.nanosec == 0:
+        raise ScanRejected(ZERO_STAMP, f"transform {parent} -> {child} has a zero stamp")
+    t, q = transform.transform.translation, transform.transform.rotation
+    translation = (float(t.x), float(t.y), float(t.z))
+    rotation = (float(q.x), float(q.y), float(q.z), float(q.w))
+    norm = math.sqrt(sum(v * v for v in rotation)) if all(map(math.isfinite, rotation)) else math.nan
+    if not all(map(math.isfinite, translation)) or not norm > 1e-9:
+        raise ScanRejected(BAD_TRANSFORM, f"transform {parent} -> {child} is not a rigid transform")
+    unit = (rotation[0] / norm, rotation[1] / norm, rotation[2] / norm, rotation[3] / norm)
+    return TransformSample(parent, child, stamp_seconds(stamp), Rigid(translation, unit))

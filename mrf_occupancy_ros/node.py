@@ -344,13 +344,13 @@ class MrfMapperNode(Node):
         """Post-set: use validated values (the kernel was already swapped on-set)."""
         changed = our_values(parameters)
         self._settings.update(changed)
-        settings, sync = self._settings, self.pipeline.sync
+        settings, source = self._settings, self.pipeline.source
         output = params.output_config(settings)
         if output != self.mapper.config.output:
             self.mapper.set_output(output)
-        self.pipeline.laser_offset = params.laser_offset(settings)
-        sync.pose_tolerance = float(settings["pose_tolerance"])
-        sync.max_scan_wait = float(settings["max_scan_wait"])
+        source.mount = params.laser_offset(settings)
+        source.tolerance = float(settings["pose_tolerance"])
+        self.pipeline.sync.max_scan_wait = float(settings["max_scan_wait"])
         if "publish_period" in changed:
             self._publish_timer.timer_period_ns = round(float(settings["publish_period"]) * 1e9)
         if changed.keys() & (FILTER_PARAMETERS | OUTPUT_PARAMETERS):

@@ -1,10 +1,12 @@
-"""Scan and pose messages in, integrated map out: the path shared by the node and replay.
+"""Scan, pose and transform messages in, integrated map out: the path shared by the node
+and replay.
 
 Messages are read by attribute (rclpy and rosbags objects alike). A scan goes through the
-same steps wherever it comes from: stamp check, geometry check, synchronisation with the
-poses (pose_sync), the laser mounting offset, and OnlineMapper.insert_scan. Every scan
-ends integrated or rejected with a reason code; a rejected one changes no cell.
-``now`` is the caller's clock in seconds (node time live, bag time offline).
+same steps wherever it comes from: stamp check, geometry check, synchronisation with its
+pose source (pose_sync: a pose topic and the laser mounting, or a frame tree fed by
+TFMessages), and OnlineMapper.insert_scan. Every scan ends integrated or rejected with a
+reason code; a rejected one changes no cell. ``now`` is the caller's clock in seconds
+(node time live, bag time offline).
 """
 
 from __future__ import annotations
@@ -19,10 +21,19 @@ from typing import Any
 import numpy as np
 
 from .mapper import OnlineMapper
-from .messages import check_frame, header_stamp, header_stamp_ns, pose_from_msg, scan_from_msg
+from .messages import (
+    TransformSample,
+    check_frame,
+    frame_id,
+    header_stamp,
+    header_stamp_ns,
+    pose_from_msg,
+    scan_from_msg,
+    transform_from_msg,
+)
 from .params import Value, laser_offset
-from .pose_sync import Matched, ScanSynchronizer, Unmatched
-from .scan import LaserScan, Pose2D, ScanRejected, validate_scan
+from .pose_sync import Matched, PoseSource, ScanSynchronizer, TopicPoses, Unmatched
+from .scan import LaserScan, ScanRejected, mirrored, validate_scan
 
 TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
@@ -33,6 +44,12 @@ INTERNAL_ERROR = "internal_error"
 FUTURE_POSE = "pose_from_the_future"
 """Reason code of a pose stamped more than the pose buffer's span after ``now``: taking it
 would push every real pose out of the buffer and stop mapping until the clock caught up."""
+FUTURE_TRANSFORM = "transform_from_the_future"
+"""The same for a transform of /tf (its edge's samples would all be dropped)."""
+TF_LOOP = "tf_loop"
+"""Reason code of a transform that would make a frame its own ancestor."""
+NOT_TOPIC_POSES = "not_the_pose_source"
+"""Reason code of a pose message given to a pipeline whose scans are placed by TF."""
 
 
 @dataclass
@@ -44,6 +61,8 @@ class PipelineStats:
     scans_rejected: Counter[str] = field(default_factory=Counter)
     poses_received: int = 0
     poses_rejected: Counter[str] = field(default_factory=Counter)
+    transforms_received: int = 0
+    transforms_rejected: Counter[str] = field(default_factory=Counter)
     newest_integrated_stamp_ns: int | None = None
     integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
     latency_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
@@ -74,17 +93,19 @@ class ScanPipeline:
         self,
         mapper: OnlineMapper,
         synchronizer: ScanSynchronizer[StampedScan],
-        laser_offset: Pose2D,
         map_frame: str = "map",
     ):
         self.mapper = mapper
         self.sync = synchronizer
-        self.laser_offset = laser_offset
         self.map_frame = map_frame
         self.stats = PipelineStats()
         self.paused = False
         self.on_internal_error: Callable[[str], None] | None = None
         """Called with the traceback text of an unexpected exception while integrating."""
+
+    @property
+    def source(self) -> PoseSource:
+        return self.sync.source
 
     @property
     def scans_waiting(self) -> int:
@@ -93,16 +114,53 @@ class ScanPipeline:
     def add_pose_msg(self, msg: Any, now: float) -> None:
         """A PoseStamped, PoseWithCovarianceStamped or Odometry of the base in map_frame."""
         self.stats.poses_received += 1
+        poses = self.source
         try:
+            if not isinstance(poses, TopicPoses):
+                raise ScanRejected(NOT_TOPIC_POSES, "scans are placed by TF")
             check_frame(msg, self.map_frame)
             stamp = header_stamp(msg)
             pose = pose_from_msg(msg)
-            if stamp > now + self.sync.poses.span:
+            if stamp > now + poses.buffer.span:
                 raise ScanRejected(FUTURE_POSE, f"stamp {stamp:.3f} s is far after the clock's {now:.3f} s")
         except ScanRejected as rejected:
             self.stats.poses_rejected[rejected.reason] += 1
             return
-        self._integrate(self.sync.add_pose(stamp, pose, now))
+        poses.add(stamp, pose)
+        self._integrate(self.sync.poll(now))
+
+    def add_transforms_msg(self, msg: Any, now: float, static: bool) -> None:
+        """A tf2_msgs/TFMessage (of /tf, or of /tf_static when ``static``) for the frame
+        tree of the pose source; ignored if the source has none."""
+        if getattr(self.source, "tree", None) is None:
+            return
+        samples = []
+        for transform in msg.transforms:
+            self.stats.transforms_received += 1
+            try:
+                samples.append(transform_from_msg(transform, static))
+            except ScanRejected as rejected:
+                self.stats.transforms_rejected[rejected.reason] += 1
+        self._add_transforms(samples, now, static)
+
+    def add_transform_samples(self, samples: list[TransformSample], now: float, static: bool) -> None:
+        """Transforms already read (e.g. the timeless ones of a bag) for the frame tree."""
+        if getattr(self.source, "tree", None) is None:
+            return
+        self.stats.transforms_received += len(samples)
+        self._add_transforms(samples, now, static)
+
+    def _add_transforms(self, samples: list[TransformSample], now: float, static: bool) -> None:
+        tree = self.source.tree  # type: ignore[attr-defined]
+        for sample in samples:
+            if not static and sample.stamp > now + tree.span:
+                reason = FUTURE_TRANSFORM
+            elif not tree.set_transform(sample.parent, sample.child, sample.stamp, sample.value, static):
+                reason = TF_LOOP
+            else:
+                continue
+            self.stats.transforms_rejected[reason] += 1
+        self._integrate(self.sync.poll(now))
 
     def add_scan_msg(self, msg: Any, now: float) -> None:
         """A sensor_msgs/LaserScan."""
@@ -115,7 +173,8 @@ class ScanPipeline:
         except ScanRejected as rejected:
             self.stats.scans_rejected[rejected.reason] += 1
             return
-        self._integrate(self.sync.add_scan(stamp, StampedScan(scan, stamp_ns, received), now))
+        item = StampedScan(scan, stamp_ns, received)
+        self._integrate(self.sync.add_scan(stamp, item, now, frame_id(msg)))
 
     def poll(self, now: float) -> None:
         """Resolve scans whose wait for a pose has ended."""
@@ -138,8 +197,10 @@ class ScanPipeline:
                 self.stats.scans_rejected[PAUSED] += 1
                 continue
             started = time.perf_counter()
+            placement = result.placement
+            scan = mirrored(result.item.scan) if placement.mirrored else result.item.scan
             try:
-                self.mapper.insert_scan(result.item.scan, result.pose.compose(self.laser_offset))
+                self.mapper.insert_scan(scan, placement.pose)
             except ScanRejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
                 continue
@@ -156,12 +217,28 @@ class ScanPipeline:
             self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
 
 
-def pipeline_from_params(mapper: OnlineMapper, values: dict[str, Value]) -> ScanPipeline:
-    """A ScanPipeline with the synchroniser, laser offset and frame the parameters give."""
+def topic_poses(values: dict[str, Value], **options: Any) -> TopicPoses:
+    """The pose-topic source the parameters give (``options`` go to TopicPoses)."""
+    return TopicPoses(
+        tolerance=float(values["pose_tolerance"]),
+        span=float(values["pose_buffer_span"]),
+        mount=laser_offset(values),
+        **options,
+    )
+
+
+def pipeline_from_params(
+    mapper: OnlineMapper,
+    values: dict[str, Value],
+    source: PoseSource | None = None,
+    map_frame: str | None = None,
+) -> ScanPipeline:
+    """A ScanPipeline with the synchroniser and frame the parameters give; ``source``
+    (default: the pose topic's) and ``map_frame`` (default: the parameter) override them."""
     synchronizer: ScanSynchronizer[StampedScan] = ScanSynchronizer(
-        pose_tolerance=float(values["pose_tolerance"]),
+        source if source is not None else topic_poses(values),
         max_scan_wait=float(values["max_scan_wait"]),
         max_waiting=int(values["max_waiting_scans"]),
-        buffer_span=float(values["pose_buffer_span"]),
     )
-    return ScanPipeline(mapper, synchronizer, laser_offset(values), str(values["map_frame"]))
+    frame = map_frame if map_frame is not None else str(values["map_frame"])
+    return ScanPipeline(mapper, synchronizer, frame)

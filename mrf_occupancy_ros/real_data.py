@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from .bag_io import BagError
-from .bag_mapping import ReplayError, map_bags, plan_bag
+from .bag_mapping import map_bags
+from .bag_plan import PlanOptions, ReplayError, plan_bag
 from .carmen import CarmenError, CarmenLog, parse_log, read_lines
 from .carmen_import import import_log
 from .figures import write_side_by_side
@@ -93,7 +94,7 @@ def map_log(path: Path, values: dict[str, Value], workdir: Path) -> tuple[Online
     log = parse_log(read_lines(path))
     bag = workdir / path.name.split(".")[0]
     import_log(log, bag)
-    plan = plan_bag(bag, "/scan", "/pose", "/ground_truth")
+    plan = plan_bag(bag, PlanOptions(pose_topic="/pose"))
     started = time.perf_counter()
     result = map_bags([plan], values)
     return result.mapper, log, time.perf_counter() - started

@@ -1,14 +1,16 @@
-"""``mrf_replay``: map recorded rosbag2 bags with the node's own code, and write the maps.
+"""``mrf_replay``: map recorded bags with the node's own code, and write the maps.
 
-    mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T] [--pose-topic T]
-               [--jobs N] [--live [--rate R]]
+    mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T ...] [--pose-topic T]
+               [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]] [--jobs N]
+               [--live [--rate R]]
 
-BAG is a rosbag2 directory, an .mcap or a .db3 file. With no BAG, the bundled corridor
-bag (the paper's experiment) is replayed with its parameters. Offline (the default),
-scans and poses go through pipeline.ScanPipeline with bag time as the clock; with
-``--live`` the installed ``mrf_mapper`` node maps them over DDS instead (live_replay).
-Outputs go to DIR (default ./mrf_output): see replay_outputs. Errors are one line on
-stderr and exit code 2.
+BAG is a rosbag2 directory, an .mcap or .db3 file, a ROS 1 .bag file or a folder of them.
+What to map is detected (bag_plan) unless given, and said in one line per bag. With no
+BAG, the bundled corridor bag (the paper's experiment) is replayed with its parameters.
+Offline (the default), scans and poses go through pipeline.ScanPipeline with bag time as
+the clock; with ``--live`` the installed ``mrf_mapper`` node maps them over DDS instead
+(live_replay). Outputs go to DIR (default ./mrf_output): see replay_outputs. Errors are
+one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -21,10 +23,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .bag_io import BagError
-from .bag_mapping import BagPlan, MappingResult, ReplayError, map_bags, plan_bag
+from .bag_mapping import BagRun, MappingResult, map_bags
+from .bag_plan import PlanOptions, ReplayError, plan_bag
 from .grid import MapCapacityError
 from .params import ParamsError, Value, defaults, load_params_file, mapper_config
-from .pipeline import PipelineStats
 from .replay_outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
 
 PACKAGE = "mrf_occupancy_ros"
@@ -86,16 +88,39 @@ class Progress:
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="mrf_replay",
-        description="Map recorded rosbag2 bags with the mapper node's own code and write the maps.",
+        description="Map recorded bags (rosbag2, ROS 1) with the mapper node's own code and write the maps.",
         epilog="Writes map_raw.pgm/.yaml, map_filtered.pgm/.yaml, maps.png, maps.mcap and summary.json "
         "into --out. With no BAG: the bundled corridor bag with its parameters.",
     )
-    parser.add_argument("bags", nargs="*", type=Path, metavar="BAG", help="rosbag2 directory, .mcap or .db3")
-    parser.add_argument("--params", type=Path, help="ROS 2 params file (mrf_mapper: ros__parameters:)")
+    parser.add_argument(
+        "bags",
+        nargs="*",
+        type=Path,
+        metavar="BAG",
+        help="rosbag2 directory, .mcap, .db3, ROS 1 .bag or a folder of them",
+    )
+    parser.add_argument(
+        "--params", type=Path, help="ROS 2 params file (mrf_mapper: or /**: ros__parameters:)"
+    )
     parser.add_argument("--out", type=Path, default=Path("mrf_output"), help="output folder (./mrf_output)")
-    parser.add_argument("--scan-topic", default="/scan", help="LaserScan topic (/scan)")
-    parser.add_argument("--pose-topic", help="pose topic (default /pose, else /odom)")
+    parser.add_argument(
+        "--scan-topic", action="append", default=[], metavar="T",
+        help="LaserScan topic; repeat for several lasers (default: the only one, or /scan)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--pose-topic", metavar="T", help="pose topic (default: TF, else a pose topic in the fixed frame)"
+    )
+    parser.add_argument(
+        "--fixed-frame",
+        metavar="F",
+        help="frame of the map (default: map if TF or poses reach it, else odom)",
+    )
+    parser.add_argument("--base-frame", default="base_link", metavar="F", help="robot base frame (base_link)")
     parser.add_argument("--truth-topic", default="/ground_truth", help="ground-truth OccupancyGrid topic")
+    parser.add_argument(
+        "--timeline", nargs="?", type=float, const=0.0, metavar="PERIOD",
+        help="also write the maps published every PERIOD s of bag time into maps.mcap (publish_period)",
+    )  # fmt: skip
     parser.add_argument("--jobs", type=int, default=1, help="map bags in N parallel processes (no clamping)")
     parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
     parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
@@ -105,6 +130,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("--jobs must be >= 1")
     if not args.rate > 0.0:
         parser.error("--rate must be > 0")
+    if args.timeline is not None and args.timeline < 0.0:
+        parser.error("--timeline PERIOD must be > 0")
     return args
 
 
@@ -120,47 +147,81 @@ def load_values(args: argparse.Namespace) -> tuple[list[Path], dict[str, Value],
     return bags, load_params_file(params), str(params)
 
 
+def plan_options(args: argparse.Namespace, values: dict[str, Value]) -> PlanOptions:
+    return PlanOptions(
+        scan_topics=tuple(args.scan_topic),
+        pose_topic=args.pose_topic,
+        fixed_frame=args.fixed_frame,
+        preferred_fixed_frame=str(values["map_frame"]).lstrip("/"),
+        base_frame=args.base_frame.lstrip("/"),
+        truth_topic=args.truth_topic,
+    )
+
+
+def timeline_period(args: argparse.Namespace, values: dict[str, Value]) -> float | None:
+    """Seconds of bag time between the timeline's maps, None for the final maps only."""
+    if args.timeline is None:
+        return None
+    return args.timeline or float(values["publish_period"])
+
+
 def offline_summary(result: MappingResult, jobs: int) -> dict[str, Any]:
     runs = result.runs
     scans = sum(r.stats.scans_received for r in runs)
+    first = runs[0].plan
     return {
         "mode": "offline",
-        "bags": [_bag_entry(r.plan, r.stats, r.seconds) for r in runs],
+        "fixed_frame": first.fixed_frame,
+        "scan_topic": first.scan_topic,
+        "pose_source": first.pose_source,
+        "bags": [_bag_entry(run) for run in runs],
         "scans_read": scans,
         "scans_integrated": sum(r.stats.scans_integrated for r in runs),
         "scans_rejected": counts([r.stats.scans_rejected for r in runs]),
         "poses_read": sum(r.stats.poses_received for r in runs),
         "poses_rejected": counts([r.stats.poses_rejected for r in runs]),
-        "wall_seconds": round(result.seconds, 4),
+        "transforms_read": sum(r.stats.transforms_received for r in runs),
+        "transforms_rejected": counts([r.stats.transforms_rejected for r in runs]),
+        "mapping_seconds": round(result.seconds, 4),
         "scans_per_second": round(scans / result.seconds, 1) if result.seconds > 0 else None,
         "jobs": jobs,
         "combine": result.combine,
         "timeline_messages": result.timeline_messages,
-        "notes": result.notes,
+        "notes": [note for run in runs for note in run.plan.notes] + result.notes,
     }
 
 
-def _bag_entry(plan: BagPlan, stats: PipelineStats, seconds: float) -> dict[str, Any]:
+def _bag_entry(run: BagRun) -> dict[str, Any]:
+    plan, stats = run.plan, run.stats
     return {
         "path": str(plan.path),
         "scan_topic": plan.scan_topic,
+        "scan_topics": list(plan.scan_topics),
+        "scan_frames": list(plan.scan_frames),
+        "fixed_frame": plan.fixed_frame,
+        "pose_source": plan.pose_source,
         "pose_topic": plan.pose_topic,
         "pose_type": plan.pose_type,
+        "clock_offset_s": round(plan.clock_offset_ns * 1e-9, 6),
+        "clock_shifts_s": {key: round(ns * 1e-9, 6) for key, ns in sorted(plan.clock_shifts_ns.items())},
         "truth_topic": plan.truth_topic,
         "scans_read": stats.scans_received,
         "scans_integrated": stats.scans_integrated,
         "scans_rejected": dict(sorted(stats.scans_rejected.items())),
         "poses_read": stats.poses_received,
         "poses_rejected": dict(sorted(stats.poses_rejected.items())),
-        "seconds": round(seconds, 4),
+        "transforms_read": stats.transforms_received,
+        "transforms_rejected": dict(sorted(stats.transforms_rejected.items())),
+        "seconds": round(run.seconds, 4),
+        "notes": list(plan.notes),
     }
 
 
 def nothing_mapped_reason(summary: dict[str, Any]) -> str:
     """Why no scan was integrated, from the summary's counts, in a few words."""
     parts = [f"{summary['scans_read']} scans read"]
-    for kind in ("scans", "poses"):
-        rejected = summary[f"{kind}_rejected"]
+    for kind in ("scans", "poses", "transforms"):
+        rejected = summary.get(f"{kind}_rejected")
         if rejected:
             reasons = ", ".join(f"{reason} {count}" for reason, count in rejected.items())
             parts.append(f"{kind} rejected: {reasons}")
@@ -168,22 +229,34 @@ def nothing_mapped_reason(summary: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
     bags, values, params_source = load_values(args)
     mapper_config(values)  # fail early on a parameter set the core cannot use
-    plans = [plan_bag(path, args.scan_topic, args.pose_topic, args.truth_topic) for path in bags]
+    if args.live and len(bags) != 1:
+        raise ReplayError("--live replays one bag at a time")
+    options = plan_options(args, values)
+    plans = [plan_bag(path, options) for path in bags]
+    for plan in plans:
+        print(f"mrf_replay: {plan.summary()}", file=sys.stderr)
+        for note in plan.notes:
+            print(f"mrf_replay: note: {plan.path.name}: {note}", file=sys.stderr)
+    planning = time.perf_counter() - started
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise ReplayError(f"cannot create {out}: {error.strerror}") from None
+    writing = 0.0
     if args.live:
         from .live_replay import live_replay  # rclpy is needed only here
 
         summary, maps, truth, views = live_replay(plans, values, args, out)
+        writing = summary["writing_seconds"]
     else:
         show = sys.stderr.isatty() and not args.no_progress
         progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
-        result = map_bags(plans, values, args.jobs, out / "maps.mcap", progress)
+        period = timeline_period(args, values)
+        result = map_bags(plans, values, args.jobs, out / "maps.mcap", progress, period)
         progress.close()
         for note in result.notes:
             print(f"mrf_replay: note: {note}", file=sys.stderr)
@@ -193,6 +266,8 @@ def run(args: argparse.Namespace) -> int:
             mapper.raw, mapper.filtered,
         )  # fmt: skip
         summary, truth, views = offline_summary(result, args.jobs), result.truth, result.views
+        writing = result.timeline_seconds
+    summary["planning_seconds"] = round(planning, 4)
     if summary["scans_integrated"] == 0:
         write_summary(out, summary)
         reason = nothing_mapped_reason(summary)
@@ -202,14 +277,19 @@ def run(args: argparse.Namespace) -> int:
     summary["parameters"] = values
     summary["metrics"] = None
     if truth is not None:
-        started = time.perf_counter()
+        metrics_started = time.perf_counter()
         try:
             summary["metrics"] = compute_metrics(maps, truth, views)
-            summary["metrics_seconds"] = round(time.perf_counter() - started, 4)
+            summary["metrics_seconds"] = round(time.perf_counter() - metrics_started, 4)
         except ValueError as error:
             summary["metrics_skipped"] = str(error)
             print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
-    written = [*write_map_files(out, maps, values), out / "maps.mcap", write_summary(out, summary)]
+    writing_started = time.perf_counter()
+    written = [*write_map_files(out, maps, values), out / "maps.mcap"]
+    summary["writing_seconds"] = round(writing + time.perf_counter() - writing_started, 4)
+    summary["output_bytes"] = sum(path.stat().st_size for path in written)
+    summary["wall_seconds"] = round(time.perf_counter() - started, 4)
+    written.append(write_summary(out, summary))
     rate = summary.get("scans_per_second")
     print(
         f"mrf_replay: {summary['scans_integrated']}/{summary['scans_read']} scans integrated"

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .bag_io import BagReader, grid_values
+from .bag_io import BagReader
+from .bag_messages import grid_values
 from .figures import write_side_by_side
 from .metrics import truth_from_grid, truth_values
 from .replay import bundled_bag

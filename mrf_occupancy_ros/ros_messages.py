@@ -71,7 +71,7 @@ def pipeline_values(pipeline: ScanPipeline, internal_errors: Mapping[str, int]) 
     """Diagnostics key/values: counters since start (rejections by reason), the pose buffer,
     per-scan integration time and receipt-to-integration latency (p50 / p99 of recent scans,
     ms), the map's size in cells and the bytes of all its layers."""
-    stats, poses, mapper = pipeline.stats, pipeline.sync.poses, pipeline.mapper
+    stats, poses, mapper = pipeline.stats, pipeline.source, pipeline.mapper
     rows, cols = mapper.shape
     return {
         "scans_received": stats.scans_received,
@@ -83,7 +83,7 @@ def pipeline_values(pipeline: ScanPipeline, internal_errors: Mapping[str, int]) 
         "poses_rejected": sum(stats.poses_rejected.values()),
         **{f"poses_rejected.{reason}": n for reason, n in sorted(stats.poses_rejected.items())},
         "pose_buffer_poses": len(poses),
-        "pose_buffer_span_s": f"{poses.duration:.3f}",
+        "pose_buffer_span_s": f"{poses.buffered_seconds:.3f}",
         "integration_time_p50_ms": f"{1e3 * stats.integration_percentile(50):.3f}",
         "integration_time_p99_ms": f"{1e3 * stats.integration_percentile(99):.3f}",
         "latency_p50_ms": f"{1e3 * stats.latency_percentile(50):.3f}",

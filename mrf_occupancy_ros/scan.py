@@ -95,6 +95,20 @@ def validate_scan(scan: LaserScan) -> None:
         )
 
 
+def mirrored(scan: LaserScan) -> LaserScan:
+    """The scan of a laser mounted upside down, as an upright one sees it: beam order
+    reversed and angles negated (beam i at -(angle of beam n-1-i))."""
+    last = scan.angle_min + scan.angle_increment * (scan.ranges.size - 1)
+    return LaserScan(
+        ranges=np.ascontiguousarray(scan.ranges[::-1]),
+        angle_min=-last,
+        angle_max=-scan.angle_min,
+        angle_increment=scan.angle_increment,
+        range_min=scan.range_min,
+        range_max=scan.range_max,
+    )
+
+
 def validate_pose(pose: Pose2D) -> None:
     """Raise ScanRejected unless the pose is finite and within MAX_COORDINATE."""
     values = (pose.x, pose.y, pose.yaw)

@@ -49,7 +49,7 @@ from mrf_occupancy_ros.mapper import OnlineMapper
 from mrf_occupancy_ros.messages import stamp_seconds
 from mrf_occupancy_ros.node import POSE_MESSAGES, MrfMapperNode
 from mrf_occupancy_ros.pipeline import ScanPipeline
-from mrf_occupancy_ros.pose_sync import ScanSynchronizer, interpolate
+from mrf_occupancy_ros.pose_sync import ScanSynchronizer, TopicPoses, interpolate
 from mrf_occupancy_ros.scan import LaserScan as CoreScan
 from mrf_occupancy_ros.scan import Pose2D
 
@@ -342,8 +342,9 @@ def core_pipeline(values: dict[str, Any], pose_msgs: list[Any], scan_msgs: list[
     """The core's result on the same messages: every pose first, then the scans in order
     (the clock reads each pose's stamp when it arrives)."""
     mapper = OnlineMapper(params.mapper_config(values))
-    sync = ScanSynchronizer(values["pose_tolerance"], values["max_scan_wait"], values["max_waiting_scans"])
-    pipeline = ScanPipeline(mapper, sync, params.laser_offset(values), values["map_frame"])
+    source = TopicPoses(values["pose_tolerance"], mount=params.laser_offset(values))
+    sync = ScanSynchronizer(source, values["max_scan_wait"], values["max_waiting_scans"])
+    pipeline = ScanPipeline(mapper, sync, values["map_frame"])
     for msg in pose_msgs:
         pipeline.add_pose_msg(msg, stamp_seconds(msg.header.stamp))
     for msg in scan_msgs:

@@ -11,15 +11,9 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.interfaces import QosDurability, QosReliability
 
-from mrf_occupancy_ros.bag_io import (
-    TYPESTORE,
-    BagError,
-    BagReader,
-    BagWriter,
-    grid_values,
-    mcap_file,
-    read_messages,
-)
+from mrf_occupancy_ros.bag_io import BagError, BagReader, read_messages
+from mrf_occupancy_ros.bag_messages import TYPESTORE, grid_values
+from mrf_occupancy_ros.bag_writer import BagWriter, mcap_file
 from mrf_occupancy_ros.messages import header_stamp, pose_from_msg, scan_from_msg
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
@@ -133,7 +127,7 @@ def test_errors_are_bag_errors(tmp_path):
     with pytest.raises(BagError, match="cannot open bag"):
         BagReader(tmp_path / "junk.mcap")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(BagError, match="cannot open bag"):
+    with pytest.raises(BagError, match="neither a rosbag2 directory"):
         BagReader(tmp_path / "empty")
     write_sample(tmp_path / "bag")
     with pytest.raises(BagError, match="exists"):

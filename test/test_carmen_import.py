@@ -11,13 +11,19 @@ from pathlib import Path
 import numpy as np
 
 from mrf_occupancy_ros.bag_io import read_messages
+from mrf_occupancy_ros.bag_mapping import map_bags
+from mrf_occupancy_ros.bag_plan import plan_bag
 from mrf_occupancy_ros.carmen_import import main
 from mrf_occupancy_ros.messages import header_stamp, pose_from_msg
+from mrf_occupancy_ros.params import load_params_file
 
+ROOT = Path(__file__).resolve().parent.parent
 ROOM = 4.0  # the synthetic laser stands at the centre of a square room this wide (m)
 
 
-def room_scan(x: float, y: float, theta: float, stamp: float, beams: int = 181) -> str:
+def room_scan(
+    x: float, y: float, theta: float, stamp: float, beams: int = 181, logger: float | None = None
+) -> str:
     """A FLASER line of a laser at (x, y, theta) in the square room [-2, 2]^2."""
     angles = theta - math.pi / 2 + np.arange(beams) * math.pi / (beams - 1)
     c, s = np.cos(angles), np.sin(angles)
@@ -28,13 +34,16 @@ def room_scan(x: float, y: float, theta: float, stamp: float, beams: int = 181) 
     ranges[::10] = 81.91  # no-return sentinel
     text = " ".join(f"{r:.3f}" for r in ranges)
     pose = f"{x:.4f} {y:.4f} {theta:.5f}"
-    return f"FLASER {beams} {text} {pose} {pose} {stamp:.6f} host {stamp:.6f}"
+    logger = stamp if logger is None else logger
+    return f"FLASER {beams} {text} {pose} {pose} {stamp:.6f} host {logger:.6f}"
 
 
-def write_log(path: Path) -> None:
+def write_log(path: Path, ipc: list[float] | None = None, logger: list[float] | None = None) -> None:
+    """12 scans of the room; ``ipc`` and ``logger`` replace the stamp columns."""
+    ipc = ipc or [100.0 + 0.5 * i for i in range(12)]
     lines = ["# CARMEN log", "PARAM robot_frontlaser_offset 0.0"]
     for i in range(12):
-        lines.append(room_scan(-0.5 + 0.1 * i, 0.2 * math.sin(i), 0.3 * i, 100.0 + 0.5 * i))
+        lines.append(room_scan(-0.5 + 0.1 * i, 0.2 * math.sin(i), 0.3 * i, ipc[i], logger=(logger or ipc)[i]))
         lines.append(f"ODOM 0 0 0 0 0 0 {100.0 + 0.5 * i + 0.1} host 0")
     lines.append("FLASER 3 1.0 2.0")  # malformed
     path.write_text("\n".join(lines) + "\n")
@@ -110,17 +119,114 @@ def test_existing_output_is_refused(tmp_path: Path, capsys) -> None:
     assert "already exists" in capsys.readouterr().err
 
 
-def test_unusable_stamps_and_corrupt_gzip_are_handled(tmp_path: Path, capsys) -> None:
+GOOD = [100.0 + 0.5 * i for i in range(12)]
+BROKEN = {
+    "all zero": [0.0] * 12,
+    "negative": [-50.0 + 0.5 * i for i in range(12)],
+    "wrapped at 2^32": [2.0**32 - 3.0 + 0.5 * i - (2.0**32 if i > 5 else 0.0) for i in range(12)],
+    "beyond int32 seconds": [3.0e9 + 0.5 * i for i in range(12)],
+    "out of order": [100.0 + 0.5 * ((i * 5) % 12) for i in range(12)],
+}
+
+
+def stamps_of(bag: Path) -> list[float]:
+    return [header_stamp(m.message) for m in read_messages(bag, ["/scan"])]
+
+
+def test_unusable_stamps_fall_back_to_the_logger_column_then_to_file_order(tmp_path: Path, capsys) -> None:
+    for name, broken in BROKEN.items():
+        case = tmp_path / name.replace(" ", "_").replace("^", "")
+        case.mkdir()
+        write_log(case / "ipc.log", ipc=broken, logger=GOOD)
+        assert main([str(case / "ipc.log"), str(case / "ipc")]) == 0, name
+        note = capsys.readouterr().err.strip()
+        assert note.startswith(
+            "mrf_import_carmen: note: ipc.log: ipc_timestamp unusable ("
+        ) and note.endswith("): using logger_timestamp"), note
+        assert stamps_of(case / "ipc") == GOOD
+        write_log(case / "both.log", ipc=broken, logger=broken)
+        assert main([str(case / "both.log"), str(case / "both")]) == 0, name
+        assert "stamps synthesised in file order, 0.2 s apart" in capsys.readouterr().err
+        np.testing.assert_allclose(stamps_of(case / "both"), [1.0 + 0.2 * i for i in range(12)], atol=1e-9)
+
+
+def test_synthesised_stamps_map_exactly_what_the_log_stamps_map(tmp_path: Path) -> None:
+    """Each scan keeps its own pose, so the map does not depend on the stamps."""
+    write_log(tmp_path / "good.log")
+    write_log(tmp_path / "zero.log", ipc=BROKEN["all zero"])
+    assert main([str(tmp_path / "good.log"), str(tmp_path / "good")]) == 0
+    assert main([str(tmp_path / "zero.log"), str(tmp_path / "zero")]) == 0
+    values = load_params_file(ROOT / "config" / "real_lidar.yaml")
+    good, zero = (map_bags([plan_bag(tmp_path / name)], values).mapper for name in ("good", "zero"))
+    np.testing.assert_array_equal(good.raw, zero.raw)
+    np.testing.assert_array_equal(good.filtered_values, zero.filtered_values)
+    assert np.count_nonzero(good.raw_values == 100) > 100
+
+
+def test_a_bag_named_dot_bag_is_written_and_replayed_as_rosbag2(tmp_path: Path) -> None:
+    write_log(tmp_path / "intel.log")
+    assert main([str(tmp_path / "intel.log"), str(tmp_path / "intel.bag")]) == 0
+    assert (tmp_path / "intel.bag" / "metadata.yaml").is_file()
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mrf_occupancy_ros.replay",
+            str(tmp_path / "intel.bag"),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "12/12 scans integrated" in result.stdout
+
+
+def test_corrupt_gzip_exits_2_and_leaves_nothing(tmp_path: Path, capsys) -> None:
     log = tmp_path / "room.log"
     write_log(log)
-    lines = log.read_text().splitlines()
-    lines.append(room_scan(0.0, 0.0, 0.0, 1e300))  # beyond int64 nanoseconds
-    lines.append(room_scan(0.0, 0.0, 0.0, -5.0))
-    log.write_text("\n".join(lines) + "\n")
-    assert main([str(log), str(tmp_path / "bag")]) == 0
-    assert "3 malformed" in capsys.readouterr().out
     corrupt = tmp_path / "corrupt.log.gz"
     corrupt.write_bytes(gzip.compress(log.read_bytes())[:40] + b"\xff" * 200)
     assert main([str(corrupt), str(tmp_path / "bag2")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "bag2").exists()
     assert not list(tmp_path.glob(".*partial"))
+
+
+def test_no_line_of_garbage_makes_the_importer_print_a_traceback(tmp_path: Path) -> None:
+    """Random laser lines: wrong counts, huge and odd numbers, stray words; in one process
+    each way the CLI is run (exit 0 or 2, never a traceback)."""
+    rng = np.random.default_rng(5)
+    tokens = [
+        "0",
+        "-1",
+        "1e308",
+        "-1e308",
+        "nan",
+        "inf",
+        "3",
+        "2",
+        "181",
+        "abc",
+        "4294967296",
+        "1e-320",
+        "-0",
+    ]
+    lines = []
+    for _ in range(400):
+        kind = rng.choice(["FLASER", "ROBOTLASER1", "ODOM", "flaser", "FLASER"])
+        count = int(rng.integers(0, 30))
+        lines.append(" ".join([str(kind), *rng.choice(tokens, count).tolist()]))
+        lines.append(room_scan(0.0, 0.0, 0.0, float(rng.choice([1.0, -1.0, 1e300, 0.0, 2.0**33]))))
+    log = tmp_path / "garbage.log"
+    log.write_text("\n".join(lines) + "\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "mrf_occupancy_ros.carmen_import", str(log), str(tmp_path / "bag")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode in (0, 2) and "Traceback" not in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) <= 1

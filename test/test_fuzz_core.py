@@ -178,7 +178,7 @@ def test_each_pose_malformation_is_rejected_with_its_reason(name: str) -> None:
     bad = POSE_MALFORMATIONS[name](GOOD_POSE, 0.0)
     mapped.add_pose_msg(namespace_pose(bad, 0 if name == "zero_stamp" else stamp + 10**8), 1000.0)
     assert dict(mapped.stats.poses_rejected) == {POSE_REASONS[name]: 1}
-    assert len(mapped.sync.poses) == 1
+    assert len(mapped.source) == 1
 
 
 # -- targeted cases -------------------------------------------------------------------
@@ -194,7 +194,7 @@ def test_a_pose_far_in_the_future_does_not_stop_mapping() -> None:
     assert mapped.stats.scans_integrated == 6 and not mapped.stats.scans_rejected
     # Within the span, a pose ahead of the clock (clock skew) is taken.
     mapped.add_pose_msg(namespace_pose(GOOD_POSE, stamp + 20 * 10**9), 1000.6)
-    assert mapped.sync.poses.newest == pytest.approx(stamp * 1e-9 + 20.0)
+    assert mapped.source.buffer.newest == pytest.approx(stamp * 1e-9 + 20.0)
 
 
 def huge_scan(ranges: np.ndarray, beams: int = 100_000, extra: int = 0) -> Scan:

@@ -133,7 +133,7 @@ def test_bad_poses_are_rejected_and_kept_out_of_the_pose_buffer(
     capfd.readouterr()
     # Spoilt copies of the next pose: had any entered the buffer, scans near it would move.
     reject_each(node, harness, "pose", pose_msgs[6], BAD_POSES)
-    assert len(node.pipeline.sync.poses) == 6
+    assert len(node.pipeline.source) == 6
     # One warning per reason within the throttle window (five bad_pose rejections, one line).
     log = capfd.readouterr().err
     for reason in ("bad_pose", "wrong_frame", "zero_stamp"):

@@ -115,10 +115,10 @@ def test_params_file_sets_every_parameter(launch: Launcher, tmp_path: Path) -> N
     loaded = load_params_file(path)
     assert {spec.name: node.get_parameter(spec.name).value for spec in PARAMETERS} == loaded == CUSTOM
     assert node.mapper.config == params.mapper_config(CUSTOM)
-    assert node.pipeline.laser_offset == Pose2D(0.1, -0.2, 0.5)
+    assert node.pipeline.source.mount == Pose2D(0.1, -0.2, 0.5)
     assert node.pipeline.map_frame == "world"
-    sync = node.pipeline.sync
-    assert (sync.pose_tolerance, sync.max_scan_wait, sync.max_waiting, sync.poses.span) == (
+    sync, source = node.pipeline.sync, node.pipeline.source
+    assert (source.tolerance, sync.max_scan_wait, sync.max_waiting, source.buffer.span) == (
         0.2,
         0.25,
         7,
@@ -242,8 +242,8 @@ def test_output_and_sync_parameters_change_live(launch: Launcher) -> None:
     changes = {"laser_x": 0.3, "laser_yaw": -0.5, "pose_tolerance": 0.05, "max_scan_wait": 1.5}
     results = harness.set_parameters("mrf_mapper", **changes, publish_period=0.2)
     assert all(result.successful for result in results)
-    assert node.pipeline.laser_offset == Pose2D(0.3, 0.0, -0.5)
-    assert (node.pipeline.sync.pose_tolerance, node.pipeline.sync.max_scan_wait) == (0.05, 1.5)
+    assert node.pipeline.source.mount == Pose2D(0.3, 0.0, -0.5)
+    assert (node.pipeline.source.tolerance, node.pipeline.sync.max_scan_wait) == (0.05, 1.5)
     assert 200_000_000 in [timer.timer_period_ns for timer in node.timers]
     assert not node.internal_errors
 

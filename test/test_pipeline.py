@@ -1,15 +1,15 @@
 """ScanPipeline: every scan ends integrated or rejected with a reason; rejected ones change no cell."""
 
-import array
 import math
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from namespace_messages import pose_msg, scan_msg
 
 from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
 from mrf_occupancy_ros.pipeline import ScanPipeline
-from mrf_occupancy_ros.pose_sync import ScanSynchronizer
+from mrf_occupancy_ros.pose_sync import ScanSynchronizer, TopicPoses
 from mrf_occupancy_ros.scan import (
     BAD_ANGLES,
     BAD_INCREMENT,
@@ -27,29 +27,6 @@ from mrf_occupancy_ros.scan import (
 RESOLUTION = 0.1
 
 
-def stamp(t: float) -> SimpleNamespace:
-    sec = math.floor(t)
-    return SimpleNamespace(sec=sec, nanosec=round((t - sec) * 1e9))
-
-
-def scan_msg(t: float, ranges=None, **fields) -> SimpleNamespace:
-    """A 61-beam LaserScan over [-pi/2, pi/2] (float32 ranges in an array.array, as rclpy gives)."""
-    geometry = {"angle_min": -math.pi / 2, "angle_max": math.pi / 2, "angle_increment": math.pi / 60}
-    geometry.update({"range_min": 0.1, "range_max": 8.0})
-    geometry.update(fields)
-    if ranges is None:
-        ranges = [2.0 + 0.5 * math.sin(k / 5) for k in range(61)]
-    return SimpleNamespace(
-        header=SimpleNamespace(stamp=stamp(t), frame_id="laser"), ranges=array.array("f", ranges), **geometry
-    )
-
-
-def pose_msg(t: float, x: float, y: float, yaw: float, frame: str = "map") -> SimpleNamespace:
-    orientation = SimpleNamespace(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
-    pose = SimpleNamespace(position=SimpleNamespace(x=x, y=y, z=0.0), orientation=orientation)
-    return SimpleNamespace(header=SimpleNamespace(stamp=stamp(t), frame_id=frame), pose=pose)
-
-
 NO_OFFSET = Pose2D(0.0, 0.0, 0.0)
 
 
@@ -57,7 +34,8 @@ def make_pipeline(offset: Pose2D = NO_OFFSET, max_cells: int = 100_000_000, **sy
     mapper = OnlineMapper(MapperConfig(resolution=RESOLUTION, max_cells=max_cells))
     settings = {"pose_tolerance": 0.1, "max_scan_wait": 0.5, "max_waiting": 5, "buffer_span": 5.0}
     settings.update(sync)
-    return ScanPipeline(mapper, ScanSynchronizer(**settings), offset)
+    source = TopicPoses(settings["pose_tolerance"], settings["buffer_span"], mount=offset)
+    return ScanPipeline(mapper, ScanSynchronizer(source, settings["max_scan_wait"], settings["max_waiting"]))
 
 
 def accounted(pipeline: ScanPipeline) -> int:
@@ -192,7 +170,7 @@ def test_rejected_poses_are_counted_and_not_used(mapped, msg, reason):
     before = snapshot(mapped.mapper)
     mapped.add_pose_msg(msg, now=13.0)
     assert mapped.stats.poses_rejected == {reason: 1} and mapped.stats.poses_received == 21
-    assert mapped.sync.poses.newest == pytest.approx(11.9)
+    assert mapped.source.buffer.newest == pytest.approx(11.9)
     assert_unchanged(mapped.mapper, before)
 
 

@@ -11,6 +11,7 @@ from mrf_occupancy_ros.pose_sync import (
     Matched,
     PoseBuffer,
     ScanSynchronizer,
+    TopicPoses,
     Unmatched,
     interpolate,
     wrap_angle,
@@ -24,6 +25,18 @@ def approx_pose(pose: Pose2D, x: float, y: float, yaw: float, abs_tol: float = 1
         and pose.y == pytest.approx(y, abs=abs_tol)
         and wrap_angle(pose.yaw - yaw) == pytest.approx(0.0, abs=abs_tol)
     )
+
+
+def synchronizer(
+    pose_tolerance: float = 0.1, max_scan_wait: float = 0.5, max_waiting: int = 100, buffer_span: float = 30.0
+) -> ScanSynchronizer:
+    return ScanSynchronizer(TopicPoses(pose_tolerance, buffer_span), max_scan_wait, max_waiting)
+
+
+def add_pose(sync: ScanSynchronizer, stamp: float, pose: Pose2D, now: float) -> list:
+    """A pose into the synchroniser's pose topic source; the scans it resolves."""
+    sync.source.add(stamp, pose)
+    return sync.poll(now)
 
 
 def test_wrap_angle():
@@ -114,45 +127,45 @@ def test_clear_empties_the_buffer():
 
 
 def test_a_scan_between_poses_is_matched_at_once():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
-    assert sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0) == []
-    assert sync.add_pose(1.1, Pose2D(1, 0, 0), now=1.1) == []
+    sync = synchronizer(pose_tolerance=0.1)
+    assert add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0) == []
+    assert add_pose(sync, 1.1, Pose2D(1, 0, 0), now=1.1) == []
     [result] = sync.add_scan(1.04, "scan", now=1.1)
     assert isinstance(result, Matched) and result.item == "scan" and result.stamp == 1.04
-    assert approx_pose(result.pose, 0.4, 0.0, 0.0, abs_tol=1e-9)
+    assert approx_pose(result.placement.pose, 0.4, 0.0, 0.0, abs_tol=1e-9)
     assert sync.waiting == 0
 
 
 def test_a_scan_newer_than_every_pose_waits_for_a_later_pose():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
-    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     assert sync.add_scan(1.05, "a", now=1.05) == []
     assert sync.add_scan(1.08, "b", now=1.08) == []
     assert sync.waiting == 2
     assert sync.poll(now=1.2) == []  # wait not over, no pose yet
-    results = sync.add_pose(1.1, Pose2D(1, 0, math.pi / 2), now=1.2)
+    results = add_pose(sync, 1.1, Pose2D(1, 0, math.pi / 2), now=1.2)
     assert [r.item for r in results] == ["a", "b"] and all(isinstance(r, Matched) for r in results)
-    assert approx_pose(results[0].pose, 0.5, 0.0, math.pi / 4, abs_tol=1e-9)
-    assert approx_pose(results[1].pose, 0.8, 0.0, 0.4 * math.pi, abs_tol=1e-9)
+    assert approx_pose(results[0].placement.pose, 0.5, 0.0, math.pi / 4, abs_tol=1e-9)
+    assert approx_pose(results[1].placement.pose, 0.8, 0.0, 0.4 * math.pi, abs_tol=1e-9)
     assert sync.waiting == 0
 
 
 def test_a_waiting_scan_expires_after_max_scan_wait():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
-    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     sync.add_scan(1.05, "near", now=2.0)  # within tolerance of the newest pose
     sync.add_scan(1.5, "far", now=2.0)
     assert sync.poll(now=2.49) == [] and sync.waiting == 2
     results = sync.poll(now=2.5)
     assert sync.waiting == 0
     near, far = results
-    assert isinstance(near, Matched) and near.pose == Pose2D(0, 0, 0)  # nearest pose, held
+    assert isinstance(near, Matched) and near.placement.pose == Pose2D(0, 0, 0)  # nearest pose, held
     assert isinstance(far, Unmatched) and far.reason == NO_POSE
 
 
 def test_flush_resolves_every_waiting_scan():
-    sync: ScanSynchronizer[int] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=100.0)
-    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=100.0)
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     for k in range(3):
         sync.add_scan(1.05 + k, k, now=1.0)
     results = sync.flush()
@@ -161,52 +174,54 @@ def test_flush_resolves_every_waiting_scan():
 
 
 def test_a_scan_without_a_close_pose_is_rejected():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
-    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
-    sync.add_pose(3.0, Pose2D(1, 0, 0), now=3.0)
+    sync = synchronizer(pose_tolerance=0.1)
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
+    add_pose(sync, 3.0, Pose2D(1, 0, 0), now=3.0)
     [result] = sync.add_scan(2.0, "gap", now=3.0)
     assert isinstance(result, Unmatched) and result.reason == NO_POSE
     [result] = sync.add_scan(1.09, "close", now=3.0)  # bracketed, 0.09 s from a pose
     assert isinstance(result, Matched)
-    assert approx_pose(result.pose, 0.045, 0.0, 0.0, abs_tol=1e-9)
+    assert approx_pose(result.placement.pose, 0.045, 0.0, 0.0, abs_tol=1e-9)
 
 
 def test_a_scan_older_than_the_buffer_is_rejected_as_too_old():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1, buffer_span=1.0)
+    sync = synchronizer(pose_tolerance=0.1, buffer_span=1.0)
     for k in range(30):
-        sync.add_pose(10.0 + 0.1 * k, Pose2D(k, 0, 0), now=10.0 + 0.1 * k)
+        add_pose(sync, 10.0 + 0.1 * k, Pose2D(k, 0, 0), now=10.0 + 0.1 * k)
     [result] = sync.add_scan(5.0, "old", now=13.0)
     assert isinstance(result, Unmatched) and result.reason == TOO_OLD
-    [result] = sync.add_scan(sync.poses.oldest - 0.05, "just", now=13.0)  # within tolerance of the oldest
+    [result] = sync.add_scan(
+        sync.source.buffer.oldest - 0.05, "just", now=13.0
+    )  # within tolerance of the oldest
     assert isinstance(result, Matched)
 
 
 def test_the_waiting_queue_is_bounded():
-    sync: ScanSynchronizer[int] = ScanSynchronizer(pose_tolerance=0.1, max_scan_wait=100.0, max_waiting=3)
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=100.0, max_waiting=3)
     results = []
     for k in range(5):
         results += sync.add_scan(float(k), k, now=0.0)
     assert sync.waiting == 3
     assert [(r.item, r.reason) for r in results] == [(0, QUEUE_FULL), (1, QUEUE_FULL)]
-    later = sync.add_pose(4.0, Pose2D(0, 0, 0), now=0.0)
+    later = add_pose(sync, 4.0, Pose2D(0, 0, 0), now=0.0)
     assert [r.item for r in later] == [2, 3, 4]
     assert [type(r) for r in later] == [Unmatched, Unmatched, Matched]  # 2, 3 not within 0.1 s
 
 
 def test_poses_arriving_out_of_order_still_resolve_scans():
-    sync: ScanSynchronizer[str] = ScanSynchronizer(pose_tolerance=0.1)
-    sync.add_pose(2.0, Pose2D(2, 0, 0), now=2.0)
-    sync.add_pose(1.9, Pose2D(1.9, 0, 0), now=2.0)  # late
+    sync = synchronizer(pose_tolerance=0.1)
+    add_pose(sync, 2.0, Pose2D(2, 0, 0), now=2.0)
+    add_pose(sync, 1.9, Pose2D(1.9, 0, 0), now=2.0)  # late
     [result] = sync.add_scan(1.95, "s", now=2.0)
-    assert isinstance(result, Matched) and approx_pose(result.pose, 1.95, 0.0, 0.0, abs_tol=1e-9)
+    assert isinstance(result, Matched) and approx_pose(result.placement.pose, 1.95, 0.0, 0.0, abs_tol=1e-9)
 
 
 def test_clear_forgets_poses_and_waiting_scans():
-    sync: ScanSynchronizer[str] = ScanSynchronizer()
-    sync.add_pose(1.0, Pose2D(0, 0, 0), now=1.0)
+    sync = synchronizer()
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     sync.add_scan(2.0, "w", now=1.0)
     sync.clear()
-    assert sync.waiting == 0 and len(sync.poses) == 0
+    assert sync.waiting == 0 and len(sync.source) == 0
 
 
 def test_a_clock_jump_back_restarts_the_buffer_instead_of_starving_it():

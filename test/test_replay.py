@@ -13,8 +13,10 @@ import yaml
 from installed import installed_script
 from mcap.reader import make_reader
 
-from mrf_occupancy_ros.bag_io import BagReader, grid_values
-from mrf_occupancy_ros.bag_mapping import map_bags, plan_bag
+from mrf_occupancy_ros.bag_io import BagReader
+from mrf_occupancy_ros.bag_mapping import map_bags
+from mrf_occupancy_ros.bag_messages import grid_values
+from mrf_occupancy_ros.bag_plan import plan_bag
 from mrf_occupancy_ros.filtering import filter_map
 from mrf_occupancy_ros.map_io import read_pgm
 from mrf_occupancy_ros.params import load_params_file
@@ -74,8 +76,37 @@ def test_map_files_hold_the_final_maps_of_the_timeline(corridor_run):
     assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 1000
 
 
-def test_timeline_publishes_every_period_of_bag_time_only_when_changed(corridor_run):
+def test_maps_mcap_holds_the_final_pair_zstd_compressed_by_default(corridor_run):
     out, summary = corridor_run
+    with (out / "maps.mcap").open("rb") as stream:
+        reader = make_reader(stream)
+        records = [(c.topic, m.log_time, m.data) for _, c, m in reader.iter_messages()]
+        chunks = list(reader.get_summary().chunk_indexes)
+    assert [topic for topic, _, _ in records] == ["/map", "/map_raw"] and summary["timeline_messages"] == 2
+    assert {chunk.compression for chunk in chunks} == {"zstd"}
+    assert (
+        sum(chunk.compressed_size for chunk in chunks) < sum(chunk.uncompressed_size for chunk in chunks) / 5
+    )
+    assert records[0][1] == records[1][1]  # one publication
+    assert summary["mapping_seconds"] > 0 and summary["writing_seconds"] > 0
+    assert summary["output_bytes"] == sum(p.stat().st_size for p in out.iterdir() if p.name != "summary.json")
+    assert summary["fixed_frame"] == "map" and summary["scan_topic"] == "/scan"
+    assert summary["pose_source"] == "topic: /pose (geometry_msgs/msg/PoseStamped) + laser_x/y/yaw"
+
+
+@pytest.fixture(scope="module")
+def timeline_run(tmp_path_factory):
+    """The bundled corridor with the timeline at the publish period."""
+    out = tmp_path_factory.mktemp("timeline") / "out"
+    assert main(["--out", str(out), "--no-progress", "--timeline"]) == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_timeline_publishes_every_period_of_bag_time_only_when_changed(timeline_run, corridor_run):
+    out, summary = timeline_run
+    np.testing.assert_array_equal(
+        final_grids(out / "maps.mcap")["/map"], final_grids(corridor_run[0] / "maps.mcap")["/map"]
+    )
     with (out / "maps.mcap").open("rb") as stream:
         records = [(c.topic, m.log_time) for _, c, m in make_reader(stream).iter_messages()]
     assert len(records) == summary["timeline_messages"]
@@ -117,7 +148,7 @@ def sum_and_parallel(tmp_path, clamp=False):
     simulate("corridor", tmp_path / "b", seed=12, pose_type="odom")
     values = load_params_file(CORRIDOR_PARAMS)
     values["clamp"] = clamp
-    plans = [plan_bag(tmp_path / name, "/scan", None, "/ground_truth") for name in "ab"]
+    plans = [plan_bag(tmp_path / name) for name in "ab"]
     return plans, values
 
 
@@ -156,7 +187,7 @@ def test_single_storage_files_map_like_the_directory(tmp_path):
     values = load_params_file(CORRIDOR_PARAMS)
     maps = []
     for path in (CORRIDOR, CORRIDOR / "corridor.mcap", tmp_path / "s" / "s.db3"):
-        maps.append(map_bags([plan_bag(path, "/scan", None, "/ground_truth")], values).mapper.raw_values)
+        maps.append(map_bags([plan_bag(path)], values).mapper.raw_values)
     np.testing.assert_array_equal(maps[0], maps[1])
     np.testing.assert_array_equal(maps[0], maps[2])
 

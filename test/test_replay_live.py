@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from installed import installed_script
 
-from mrf_occupancy_ros.bag_io import BagReader, grid_values
+from mrf_occupancy_ros.bag_io import BagReader
+from mrf_occupancy_ros.bag_messages import grid_values
 from mrf_occupancy_ros.replay import main
 from mrf_occupancy_ros.sim_cli import simulate
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import subprocess
 import sys
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mrf_occupancy_ros.bag_io import BagReader, grid_values
+from mrf_occupancy_ros.bag_io import BagReader, read_messages
+from mrf_occupancy_ros.bag_messages import grid_values
 from mrf_occupancy_ros.lidar_sim import CORRIDOR_LIDAR, OFFICE_LIDAR, cast_rays, measure, true_ranges
 from mrf_occupancy_ros.messages import header_stamp
 from mrf_occupancy_ros.sim_cli import SCENARIOS, main, simulate
@@ -140,18 +142,80 @@ def test_same_seed_same_bag_other_seed_other_bag(tmp_path):
     assert bag_contents(tmp_path / "a") != bag_contents(tmp_path / "c")
 
 
+FLOAT_TOLERANCE = 1e-12
+"""Relative and absolute tolerance of regenerated float64 values: numpy's sin / cos may
+differ in the last bit between CPUs (SVML on AVX-512 machines, other code elsewhere)."""
+RANGE_TOLERANCE = 1e-6
+BOUNDARY_FLIPS = 1e-4
+"""Share of regenerated ranges allowed to differ more: a ray 1 ulp on the other side of a
+cell corner can end in another cell."""
+
+
+def float_fields(message: object, prefix: str = "") -> dict[str, object]:
+    """Every leaf field of a rosbags message by its dotted name (arrays whole)."""
+    fields: dict[str, object] = {}
+    for name in message.__dataclass_fields__:  # type: ignore[attr-defined]
+        value = getattr(message, name)
+        if hasattr(value, "__dataclass_fields__"):
+            fields |= float_fields(value, f"{prefix}{name}.")
+        else:
+            fields[f"{prefix}{name}"] = value
+    return fields
+
+
+def assert_same_message(mine: object, theirs: object, flips: list[int]) -> None:
+    """Equal field by field: integers, strings and shapes exactly, floats to within the
+    tolerances; ``flips`` collects the count of ranges beyond RANGE_TOLERANCE."""
+    a, b = float_fields(mine), float_fields(theirs)
+    assert a.keys() == b.keys()
+    for name, value in a.items():
+        other = b[name]
+        if isinstance(value, float):
+            assert value == pytest.approx(other, rel=FLOAT_TOLERANCE, abs=FLOAT_TOLERANCE), name
+        elif isinstance(value, np.ndarray) and value.dtype.kind == "f":
+            assert value.shape == other.shape, name
+            tolerance = RANGE_TOLERANCE if value.dtype == np.float32 else FLOAT_TOLERANCE
+            close = np.isclose(value, other, rtol=tolerance, atol=tolerance, equal_nan=True)
+            flips.append(int(np.count_nonzero(~close)))
+        elif isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(value, other, err_msg=name)
+        else:
+            assert value == other, name
+
+
 @pytest.mark.parametrize("world", sorted(SCENARIOS))
 def test_bundled_bags_are_what_mrf_sim_makes(tmp_path, world):
+    """Regenerated on this machine, the bundled bag's messages come back: the same topics,
+    log times, stamps and frames, floats to within a CPU's last bits."""
     bundled = BAGS / world
     size = sum(f.stat().st_size for f in bundled.iterdir())
     assert size < MAX_BUNDLED_BYTES
     metadata = yaml.safe_load((bundled / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert metadata["custom_data"]["mrf_sim"] == f"world={world} seed=1 pose_type=pose"
     simulate(world, tmp_path / world)
-    regenerated, stored = bag_contents(tmp_path / world), bag_contents(bundled)
-    assert len(regenerated) == len(stored)
+    regenerated, stored = list(read_messages(tmp_path / world)), list(read_messages(bundled))
+    assert [(m.topic, m.log_time_ns) for m in regenerated] == [(m.topic, m.log_time_ns) for m in stored]
+    flips: list[int] = []
     for mine, theirs in zip(regenerated, stored, strict=True):
-        assert mine == theirs
+        assert_same_message(mine.message, theirs.message, flips)
+    beams = sum(m.message.ranges.size for m in stored if m.topic == "/scan")
+    assert sum(flips) <= BOUNDARY_FLIPS * beams
+
+
+def test_the_bundled_bag_check_fails_on_a_changed_value():
+    (scan, other, *_) = (m.message for m in read_messages(BAGS / "corridor", ["/scan"]))
+    flips: list[int] = []
+    assert_same_message(scan, scan, flips)
+    assert flips == [0, 0]
+    with pytest.raises(AssertionError, match=r"header\.stamp\.nanosec"):
+        assert_same_message(scan, other, flips)
+    pose = next(read_messages(BAGS / "corridor", ["/pose"])).message
+    nudged = copy.deepcopy(pose)
+    nudged.pose.orientation.w = float(np.nextafter(pose.pose.orientation.w, 2.0))  # 1 ulp: same
+    assert_same_message(pose, nudged, flips)
+    nudged.pose.orientation.w += 1e-9
+    with pytest.raises(AssertionError, match=r"pose\.orientation\.w"):
+        assert_same_message(pose, nudged, flips)
 
 
 def test_cli_writes_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
