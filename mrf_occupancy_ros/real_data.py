@@ -5,10 +5,13 @@ own path (bag_mapping), and the final raw and filtered maps are scored against t
 end points. The poses are SLAM-corrected, so in a consistent map most end points fall on
 cells the map calls occupied; crisper walls mean fewer occupied cells.
 
-    python -m mrf_occupancy_ros.real_data [DATASETS] [--params FILE] [--out DIR]
+The real robot bags (ROS 1, poses in TF) are mapped as ``mrf_replay BAG --params FILE``
+maps them, with what it detects; their table says what was detected and integrated.
 
-writes ``real_data.json``, ``real_data.md`` (the table) and one raw-beside-filtered PNG
-per dataset into DIR (default docs/real_data).
+    python -m mrf_occupancy_ros.real_data [DATASETS] [--bags DIR] [--params FILE] [--out DIR]
+
+writes ``real_data.json``, ``real_data.md`` (the table), ``real_bags.md`` and one
+raw-beside-filtered PNG per dataset and bag into DIR (default docs/real_data).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from .params import ParamsError, Value, load_params_file
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATASETS = REPO.parent / "shared" / "datasets"
+DEFAULT_BAGS = REPO.parent / "shared" / "rosbags"
 DEFAULT_PARAMS = REPO / "config" / "real_lidar.yaml"
 
 
@@ -115,6 +119,46 @@ def evaluate(path: Path, values: dict[str, Value], workdir: Path) -> tuple[Datas
     return result, mapper
 
 
+@dataclass(frozen=True)
+class BagResult:
+    name: str
+    scans: int
+    integrated: int
+    seconds: float
+    scan_topics: tuple[str, ...]
+    pose_source: str
+    fixed_frame: str
+    notes: tuple[str, ...]
+
+
+def map_bag_file(path: Path, values: dict[str, Value]) -> tuple[BagResult, OnlineMapper]:
+    """Plan (detect) and map one bag as mrf_replay does with no options but --params."""
+    started = time.perf_counter()
+    plan = plan_bag(path, PlanOptions(preferred_fixed_frame=str(values["map_frame"])))
+    result = map_bags([plan], values)
+    seconds = time.perf_counter() - started
+    stats = result.runs[0].stats
+    row = BagResult(
+        path.parent.name, plan.scan_count, stats.scans_integrated, round(seconds, 2), plan.scan_topics,
+        plan.pose_source, plan.fixed_frame, plan.notes,
+    )  # fmt: skip
+    return row, result.mapper
+
+
+def bag_table(results: list[BagResult]) -> str:
+    lines = [
+        "| bag | scans integrated | scan topic | poses | fixed frame | seconds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.name} | {r.integrated} / {r.scans} | {', '.join(r.scan_topics)} | {r.pose_source} "
+            f"| {r.fixed_frame} | {r.seconds:.1f} |"
+        )
+    notes = [f"- {r.name}: {note}" for r in results for note in r.notes]
+    return "\n".join([*lines, *([""] if notes else []), *notes]) + "\n"
+
+
 def table(results: list[DatasetResult]) -> str:
     """The Markdown table of results."""
     lines = [
@@ -135,6 +179,7 @@ def table(results: list[DatasetResult]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="real_data", description=__doc__.split("\n\n")[0])
     parser.add_argument("datasets", nargs="?", type=Path, default=DEFAULT_DATASETS)
+    parser.add_argument("--bags", type=Path, default=DEFAULT_BAGS, help="folder of <name>/<bag> robot bags")
     parser.add_argument("--params", type=Path, default=DEFAULT_PARAMS)
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "real_data")
     args = parser.parse_args(argv)
@@ -158,12 +203,22 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr
                 )
+        bag_results = []
+        for path in sorted(args.bags.glob("*/*.bag")):
+            row, mapper = map_bag_file(path, values)
+            bag_results.append(row)
+            layers = [mapper.raw_values, mapper.filtered_values]
+            write_side_by_side(args.out / f"{row.name}.png", layers, ["RAW", "FILTERED"], mapper.resolution)
+            print(f"{row.name}: {row.integrated}/{row.scans} scans, {row.pose_source}", file=sys.stderr)
     except (CarmenError, BagError, ReplayError, ParamsError, OSError) as error:
         print(f"real_data: {error}", file=sys.stderr)
         return 2
     (args.out / "real_data.json").write_text(json.dumps([asdict(r) for r in results], indent=2) + "\n")
     (args.out / "real_data.md").write_text(table(results))
     print(table(results))
+    if bag_results:
+        (args.out / "real_bags.md").write_text(bag_table(bag_results))
+        print(bag_table(bag_results))
     return 0
 
 

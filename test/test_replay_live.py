@@ -19,7 +19,7 @@ from installed import installed_script
 from mrf_occupancy_ros.bag_io import BagReader
 from mrf_occupancy_ros.bag_messages import grid_values
 from mrf_occupancy_ros.replay import main
-from mrf_occupancy_ros.sim_cli import simulate
+from mrf_occupancy_ros.sim_cli import Shape, simulate
 
 pytestmark = pytest.mark.dds
 
@@ -47,13 +47,14 @@ def last_grids(timeline: Path) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize(
-    ("pose_type", "rate", "domain_id"),
-    [("pose", 4.0, 70), ("odom", 8.0, 71)],
-    ids=["PoseStamped", "Odometry"],
+    ("pose_type", "ros1", "rate", "domain_id"),
+    [("pose", False, 4.0, 70), ("odom", False, 8.0, 71), ("odom", True, 8.0, 73)],
+    ids=["PoseStamped", "Odometry", "ROS 1 bag"],
 )
-def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, rate, domain_id):
-    bag = tmp_path / "bag"
-    simulate("corridor", bag, seed=5, pose_type=pose_type)
+def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, ros1, rate, domain_id):
+    """The ROS 1 bag's messages reach the node converted to ROS 2 CDR (Header.seq dropped)."""
+    bag = tmp_path / ("bag.bag" if ros1 else "bag")
+    simulate("corridor", bag, seed=5, shape=Shape(pose_type=pose_type, ros1=ros1))
     offline, online = tmp_path / "offline", tmp_path / "live"
     assert main([str(bag), "--params", str(CORRIDOR_PARAMS), "--out", str(offline), "--no-progress"]) == 0
     run = live(
@@ -61,7 +62,7 @@ def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, rate, 
     )
     assert run.returncode == 0, run.stderr + (online / "mrf_mapper.log").read_text()
     summary = json.loads((online / "summary.json").read_text())
-    assert summary["mode"] == "live"
+    assert summary["mode"] == "live" and summary["timeline_messages"] == 2  # the final pair
     assert summary["live"]["node_exit_code"] == 0 and summary["live"]["ros_domain_id"] == str(domain_id)
     assert summary["live"]["equal_to_offline"] == {"raw": True, "filtered": True}
     assert (
