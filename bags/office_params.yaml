@@ -1,6 +1,6 @@
 # mrf_replay parameters for the bundled office bag: 0.05 m cells (the world's), the paper's
 # sensor model and kernel. These are the defaults, written out.
-mrf_mapper:
+/**:
   ros__parameters:
     resolution: 0.05
     p_hit: 0.9

@@ -6,10 +6,12 @@
 #     n_v = 3 and sigma^2 = 0.25: centre 0.2, the 8 neighbours 0.1 (eq. 16-19).
 #   ros2 run mrf_occupancy_ros mrf_mapper --ros-args --params-file config/paper.yaml
 # Units: metres, seconds, radians. [start] = read-only: only a params file or launch sets it.
-mrf_mapper:
+/**:
   ros__parameters:
     # Frames and inputs.
     map_frame: map                             # [start] Frame of the maps and of the incoming poses.
+    pose_source: topic                         # [start] Scans placed by: topic (pose topic + laser_x/y/yaw)
+                                               # or tf (/tf and /tf_static: map_frame to each scan's frame).
     pose_type: geometry_msgs/msg/PoseStamped   # [start] Pose topic type: geometry_msgs/msg/PoseStamped,
                                                # geometry_msgs/msg/PoseWithCovarianceStamped or nav_msgs/msg/Odometry.
     laser_x: 0.0                               # Laser position on the robot base, forward (m).

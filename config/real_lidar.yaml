@@ -5,7 +5,7 @@
 # longer erodes walls that grazing beams cross. p_hit, p_miss and max_range differ from the
 # defaults; the rest are the defaults, written out because the results depend on them.
 #   mrf_replay BAG --params config/real_lidar.yaml
-mrf_mapper:
+/**:
   ros__parameters:
     resolution: 0.05          # m; Nav2's usual map resolution
     p_hit: 0.7                # OctoMap's hit probability

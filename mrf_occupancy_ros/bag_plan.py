@@ -230,6 +230,7 @@ def _tf_choice(
         shift = _skew(edge.offset, reference)
         if shift:
             skewed[f"{edge.parent} -> {child}"] = (child, shift)
+    shifts = {child: round(shift * NS) for child, shift in skewed.values()}
     via_base = "" in chains
     chain = chains.get("", chains[frames[0]] if frames else [])
     source = "tf: " + " -> ".join(chain) + (" + laser_x/y/yaw" if via_base else "")
@@ -240,8 +241,8 @@ def _tf_choice(
         "base_frame": options.base_frame if via_base else None,
         "pose_source": source,
         "timeless": tuple(timeless),
-        "transforms": _transforms(survey, dynamic, dict(skewed.values())),
-        "clock_shifts_ns": {child: round(shift * NS) for child, shift in skewed.values()},
+        "transforms": _transforms(survey, dynamic, shifts),
+        "clock_shifts_ns": shifts,
         "notes": (f"{_skew_text(skewed)}: shifted onto the scans' clock",)
         if skewed and options.fixed_frame
         else (),

@@ -43,7 +43,7 @@ class StreamSurvey:
 @dataclass
 class EdgeSurvey:
     """The transforms of one child frame in its parent over the whole bag: for a dynamic
-    edge every sample (log time ns, stamp s, translation and rotation), kept so that the
+    edge every sample (log time and stamp in ns, translation and rotation), kept so that the
     mapping pass need not read /tf again."""
 
     parent: str
@@ -53,14 +53,14 @@ class EdgeSurvey:
     first: Rigid | None = None
     constant: bool = True
     log_ns: array.array = field(default_factory=lambda: array.array("q"))
-    stamps: array.array = field(default_factory=lambda: array.array("d"))
+    stamps_ns: array.array = field(default_factory=lambda: array.array("q"))
     values: array.array = field(default_factory=lambda: array.array("d"))
 
     @property
     def offset(self) -> float | None:
         """Median stamp minus log time (s) of a dynamic edge's nonzero stamps, None for a
         static one."""
-        offsets = [round(s * NS) - t for s, t in zip(self.stamps, self.log_ns, strict=True) if s > 0.0]
+        offsets = [s - t for s, t in zip(self.stamps_ns, self.log_ns, strict=True) if s > 0]
         return statistics.median(offsets) / NS if offsets else None
 
     def add(self, sample: TransformSample, log_ns: int) -> None:
@@ -74,22 +74,15 @@ class EdgeSurvey:
             self.constant = max(abs(x - y) for x, y in pairs) <= CONSTANT_TOLERANCE
         if not self.static:
             self.log_ns.append(log_ns)
-            self.stamps.append(sample.stamp)
+            self.stamps_ns.append(sample.stamp_ns)
             self.values.extend(value.translation + value.rotation)
 
-    def samples(self, shift: float = 0.0) -> Iterator[tuple[int, TransformSample]]:
-        """(log time ns, sample) of a dynamic edge, stamps moved by ``shift`` seconds."""
-        for k, (log_ns, stamp) in enumerate(zip(self.log_ns, self.stamps, strict=True)):
+    def samples(self, shift_ns: int = 0) -> Iterator[tuple[int, TransformSample]]:
+        """(log time ns, sample) of a dynamic edge, stamps moved by ``shift_ns``."""
+        for k, (log_ns, stamp_ns) in enumerate(zip(self.log_ns, self.stamps_ns, strict=True)):
             v = self.values[7 * k : 7 * k + 7]
-            yield (
-                log_ns,
-                TransformSample(
-                    self.parent,
-                    self.child,
-                    stamp + shift,
-                    Rigid((v[0], v[1], v[2]), (v[3], v[4], v[5], v[6])),
-                ),
-            )
+            value = Rigid((v[0], v[1], v[2]), (v[3], v[4], v[5], v[6]))
+            yield log_ns, TransformSample(self.parent, self.child, stamp_ns + shift_ns, value)
 
 
 @dataclass
@@ -116,7 +109,7 @@ class BagSurvey:
         """The transforms valid at any time: /tf_static, and /tf edges that never change
         (ROS 1's robot_state_publisher republishes fixed joints on /tf, stamped ahead)."""
         return [
-            TransformSample(e.parent, e.child, 0.0, e.first)
+            TransformSample(e.parent, e.child, 0, e.first)
             for e in self.edges.values()
             if e.first is not None and (e.static or e.constant)
         ]

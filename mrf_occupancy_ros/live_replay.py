@@ -4,7 +4,10 @@ The node runs as a subprocess (the installed ``mrf_mapper``, found as ``ros2 run
 it: see find_mapper) with the replay's parameters in a
 params file written to the output folder. The bag's scans and poses are published on
 ``/scan`` and ``/pose``, serialised as ROS 2 CDR (the bytes stored in a rosbag2, converted
-from a ROS 1 bag), in recorded order and keeping their timing (divided by ``--rate``). The
+from a ROS 1 bag), in recorded order and keeping their timing (divided by ``--rate``).
+When TF places the scans, the node runs with ``pose_source: tf`` and gets the transforms
+as the offline replay reads them (bag_plan): the timeless ones once on ``/tf_static``, the
+moving edges' on ``/tf`` at their record times, retimed onto the scans' clock if planned. The
 node's last ``/map`` and ``/map_raw`` go into maps.mcap, and with ``--timeline`` all it
 published (log time = receive time). When the node's /diagnostics report every scan
 resolved and one more publish period has passed, the node is stopped with SIGINT; its last
@@ -18,6 +21,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
 from __future__ import annotations
 
 import argparse
+import heapq
 import os
 import shutil
 import signal
@@ -25,7 +29,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +38,18 @@ import yaml
 
 from .bag_io import BagReader
 from .bag_mapping import map_bags
-from .bag_messages import OCCUPANCY_GRID
+from .bag_messages import (
+    OCCUPANCY_GRID,
+    TF_MESSAGE,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
+    TYPESTORE,
+    tf_message,
+    transform_stamped,
+)
 from .bag_plan import BagPlan, ReplayError
 from .bag_writer import LATCHED_QOS, mcap_file
+from .messages import TransformSample
 from .metrics import ScanView
 from .params import NODE_NAME, Value
 from .replay_outputs import FinalMaps
@@ -65,10 +78,11 @@ def find_mapper() -> Path:
     return Path(found)
 
 
-def _status_values(message: Any) -> dict[str, str] | None:
-    """The key/values of the mapper's DiagnosticStatus in a DiagnosticArray, if there."""
+def _status_values(message: Any, node: str) -> dict[str, str] | None:
+    """The key/values of the DiagnosticStatus of the mapper whose fully qualified name is
+    ``node`` in a DiagnosticArray, if there (other robots' mappers share /diagnostics)."""
     for status in message.status:
-        if status.name.startswith(NODE_NAME):
+        if status.name.startswith(NODE_NAME) and status.hardware_id == node:
             return {item.key: item.value for item in status.values}
     return None
 
@@ -77,8 +91,9 @@ class _Recorder:
     """What the node publishes: serialised maps with receive time and header stamp, and
     its diagnostics. ``decode`` deserialises an OccupancyGrid (rclpy)."""
 
-    def __init__(self, decode: Callable[[bytes], Any]) -> None:
+    def __init__(self, decode: Callable[[bytes], Any], node: str) -> None:
         self.decode = decode
+        self.node = node
         self.maps: list[tuple[str, int, bytes]] = []
         self.stamps: dict[str, tuple[int, int]] = {}
         self.last_map_time = 0.0
@@ -95,7 +110,7 @@ class _Recorder:
         return receive
 
     def on_diagnostics(self, message: Any) -> None:
-        values = _status_values(message)
+        values = _status_values(message, self.node)
         if values is not None:
             self.diagnostics, self.diagnostics_time = values, time.monotonic()
 
@@ -120,25 +135,41 @@ def live_replay(
 ) -> tuple[dict[str, Any], FinalMaps, World | None, list[ScanView]]:
     """Map ``plans[0]`` through the node; (summary, its final maps, truth, scan views)."""
     (plan,) = plans
-    if plan.pose_topic is None or plan.base_frame is not None or len(plan.scan_topics) > 1:
+    if plan.base_frame is not None or len(plan.scan_topics) > 1:
         raise ReplayError(
-            f"--live maps one scan topic with a pose topic and laser_x/y/yaw; {plan.pose_source}"
+            "--live maps one scan topic placed by a pose topic with laser_x/y/yaw or by the TF chain "
+            f"to the scan's frame; this bag's: {plan.pose_source}"
         )
-    if plan.clock_shifts_ns:
+    if plan.pose_topic is not None and plan.clock_shifts_ns:
         raise ReplayError(f"--live: {plan.pose_topic} is on another clock than the scans")
     executable = find_mapper()
     offline = map_bags(plans, values)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     params_path = out / "mrf_mapper_params.yaml"
-    node_values = {**values, "pose_type": plan.pose_type, "map_frame": plan.fixed_frame}
-    params_path.write_text(yaml.safe_dump({NODE_NAME: {"ros__parameters": node_values}}, sort_keys=False))
+    node_values = {**values, "map_frame": plan.fixed_frame}
+    if plan.pose_topic is None:
+        node_values["pose_source"] = "tf"
+    else:
+        node_values |= {"pose_source": "topic", "pose_type": plan.pose_type}
+    document = {"/**": {"ros__parameters": node_values}}  # applies in any namespace
+    params_path.write_text(yaml.safe_dump(document, sort_keys=False))
     log_path = out / "mrf_mapper.log"
-    recorder = _Recorder(_decode_grid)
+    namespace = args.namespace.rstrip("/")
+    recorder = _Recorder(_decode_grid, f"{namespace}/{NODE_NAME}")
     with log_path.open("w") as log:
         command = [str(executable), "--ros-args", "--params-file", str(params_path)]
+        if namespace:  # tf topics too, as Nav2's launch files remap them for a namespaced robot
+            command += [
+                "-r",
+                f"__ns:={namespace}",
+                "-r",
+                f"{TF_TOPIC}:=tf",
+                "-r",
+                f"{TF_STATIC_TOPIC}:=tf_static",
+            ]
         process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
         try:
-            sent, seconds = _play(plan, values, args.rate, process, recorder, log_path)
+            sent, seconds = _play(plan, values, args.rate, namespace, process, recorder, log_path)
         finally:
             exit_code = _stop(process)
     writing = time.perf_counter()
@@ -172,6 +203,8 @@ def live_replay(
         "scans_rejected": _reasons(recorder.diagnostics, "scans_rejected."),
         "poses_read": sent["poses"],
         "poses_rejected": _reasons(recorder.diagnostics, "poses_rejected."),
+        "transforms_read": sent["transforms"],
+        "transforms_rejected": _reasons(recorder.diagnostics, "transforms_rejected."),
         "mapping_seconds": round(seconds, 4),
         "writing_seconds": round(writing, 4),
         "scans_per_second": round(sent["scans"] / seconds, 1) if seconds > 0 else None,
@@ -181,6 +214,7 @@ def live_replay(
             "node_exit_code": exit_code,
             "node_log": log_path.name,
             "rate": args.rate,
+            "namespace": namespace or "/",
             "ros_domain_id": os.environ.get("ROS_DOMAIN_ID", "0"),
             "node_scans_received": received,
             "map_messages": len(recorder.maps),
@@ -194,11 +228,12 @@ def _play(
     plan: BagPlan,
     values: dict[str, Value],
     rate: float,
+    namespace: str,
     process: subprocess.Popen[bytes],
     recorder: _Recorder,
     log_path: Path,
 ) -> tuple[dict[str, int], float]:
-    """Publish the bag into the running node and wait for its final maps."""
+    """Publish the bag into the running node (in ``namespace``) and wait for its final maps."""
     try:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -209,6 +244,7 @@ def _play(
         from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import LaserScan
+        from tf2_msgs.msg import TFMessage
     except ImportError as error:
         raise ReplayError(f"--live needs rclpy and the ROS 2 messages: {error}") from None
     context = Context()
@@ -230,12 +266,19 @@ def _play(
             "geometry_msgs/msg/PoseWithCovarianceStamped": PoseWithCovarianceStamped,
             "nav_msgs/msg/Odometry": Odometry,
         }
-        publishers = {
-            plan.scan_topic: node.create_publisher(LaserScan, "/scan", reliable),
-            plan.pose_topic: node.create_publisher(pose_classes[plan.pose_type], "/pose", reliable),
-        }
+        publishers = {plan.scan_topic: node.create_publisher(LaserScan, f"{namespace}/scan", reliable)}
+        if plan.pose_topic is None:
+            for topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                qos = latched if topic == TF_STATIC_TOPIC else reliable
+                publishers[topic] = node.create_publisher(TFMessage, f"{namespace}{topic}", qos)
+        else:
+            publishers[plan.pose_topic] = node.create_publisher(
+                pose_classes[plan.pose_type], f"{namespace}/pose", reliable
+            )
         subscriptions = [
-            node.create_subscription(OccupancyGrid, topic, recorder.on_map(topic), latched, raw=True)
+            node.create_subscription(
+                OccupancyGrid, f"{namespace}{topic}", recorder.on_map(topic), latched, raw=True
+            )
             for topic in ("/map", "/map_raw")
         ]
         node.create_subscription(DiagnosticArray, "/diagnostics", recorder.on_diagnostics, 10)
@@ -253,17 +296,27 @@ def _play(
         _wait(
             lambda: recorder.diagnostics_time > connected_at, DISCOVERY_TIMEOUT, process, log_path, "to spin"
         )
-        sent = {"scans": 0, "poses": 0}
+        sent = {"scans": 0, "poses": 0, "transforms": 0}
+        if plan.pose_topic is None:
+            publishers[TF_STATIC_TOPIC].publish(_tf_cdr(plan.timeless))
+            sent["transforms"] += len(plan.timeless)
         started = time.monotonic()
         with BagReader(plan.path) as reader:
             first_ns: int | None = None
-            for topic, _, log_ns, data in reader.cdr_messages([plan.scan_topic, plan.pose_topic]):
+            bag = reader.cdr_messages([t for t in (plan.scan_topic, plan.pose_topic) if t])
+            stream = heapq.merge(
+                ((log_ns, topic, data) for topic, _, log_ns, data in bag),
+                ((log_ns, TF_TOPIC, _tf_cdr([sample])) for log_ns, sample in plan.transforms),
+                key=lambda record: record[0],
+            )
+            for log_ns, topic, data in stream:
                 first_ns = log_ns if first_ns is None else first_ns
                 delay = started + (log_ns - first_ns) * 1e-9 / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
                 publishers[topic].publish(data)
-                sent["scans" if topic == plan.scan_topic else "poses"] += 1
+                kind = "scans" if topic == plan.scan_topic else "transforms" if topic == TF_TOPIC else "poses"
+                sent[kind] += 1
         period = float(values["publish_period"])
 
         def settled() -> bool:
@@ -314,6 +367,15 @@ def _stop(process: subprocess.Popen[bytes]) -> int:
             process.kill()
             process.wait()
     return int(process.returncode)
+
+
+def _tf_cdr(samples: Iterable[TransformSample]) -> bytes:
+    """A tf2_msgs/TFMessage of ``samples``, serialised as CDR."""
+    transforms = [
+        transform_stamped(s.stamp_ns, s.parent, s.child, s.value.translation, s.value.rotation)
+        for s in samples
+    ]
+    return bytes(TYPESTORE.serialize_cdr(tf_message(transforms), TF_MESSAGE))
 
 
 def _decode_grid(data: bytes) -> Any:

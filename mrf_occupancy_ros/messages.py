@@ -29,12 +29,18 @@ BAD_TRANSFORM = "bad_transform"
 
 @dataclass(frozen=True)
 class TransformSample:
-    """One transform of a TFMessage: ``child`` in ``parent`` at ``stamp`` (s)."""
+    """One transform of a TFMessage: ``child`` in ``parent`` at ``stamp_ns``."""
 
     parent: str
     child: str
-    stamp: float
+    stamp_ns: int
     value: Rigid
+
+    @property
+    def stamp(self) -> float:
+        """The stamp in seconds, as ``stamp_seconds`` reads it from a message."""
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        return float(sec) + 1e-9 * float(nanosec)
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -131,4 +137,5 @@ def transform_from_msg(transform: Any, static: bool = False) -> TransformSample:
     if not all(map(math.isfinite, translation)) or not norm > 1e-9:
         raise ScanRejected(BAD_TRANSFORM, f"transform {parent} -> {child} is not a rigid transform")
     unit = (rotation[0] / norm, rotation[1] / norm, rotation[2] / norm, rotation[3] / norm)
-    return TransformSample(parent, child, stamp_seconds(stamp), Rigid(translation, unit))
+    stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return TransformSample(parent, child, stamp_ns, Rigid(translation, unit))

@@ -1,17 +1,21 @@
-"""The ``mrf_mapper`` ROS 2 node: LaserScan + pose in, raw and MRF-filtered OccupancyGrid out.
+"""The ``mrf_mapper`` ROS 2 node: LaserScan + poses in, raw and MRF-filtered OccupancyGrid out.
 
 A thin edge over the core: every message goes through pipeline.ScanPipeline (stamp and
-geometry checks, time sync with the pose buffer, laser offset, OnlineMapper.insert_scan),
-which counts each rejected input by reason; the node adds topics, timers, services,
-parameters and a throttled warning per rejection reason. Poses are the robot base in
-``map_frame``; the laser's mounting on the base is laser_x / laser_y / laser_yaw (no tf2).
+geometry checks, time sync with the pose source, OnlineMapper.insert_scan), which counts
+each rejected input by reason; the node adds topics, timers, services, parameters and a
+throttled warning per rejection reason. With ``pose_source: topic`` poses are the robot
+base in ``map_frame`` and the laser's mounting on the base is laser_x / laser_y /
+laser_yaw; with ``pose_source: tf`` each scan is placed by the chain of transforms from
+``map_frame`` to its frame, from ``/tf`` and ``/tf_static`` (our frame tree, no tf2).
 
 Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; depth 50) and
-``pose`` (type per ``pose_type``; best effort too, depth 100). Publishes ``map`` (filtered), ``map_raw``
-and ``map_metadata`` (reliable, transient_local, depth 1) every ``publish_period`` seconds
-when the map changed, and ``/diagnostics``. Services ``~/save_map``, ``~/reset``, ``~/pause``.
-With ``state_path`` set, the map continues from the state file at start and is saved to it
-on ``~/save_map``, every ``autosave_period`` seconds and at shutdown (node_state).
+``pose`` (type per ``pose_type``; best effort too, depth 100), or ``/tf`` and ``/tf_static``
+(tf2_ros's listener QoS: reliable, depth 100; /tf_static transient_local). Publishes
+``map`` (filtered), ``map_raw`` and ``map_metadata`` (reliable, transient_local, depth 1)
+every ``publish_period`` seconds when the map changed, and ``/diagnostics``. Services
+``~/save_map``, ``~/reset``, ``~/pause``. With ``state_path`` set, the map continues from
+the state file at start and is saved to it on ``~/save_map``, every ``autosave_period``
+seconds and at shutdown (node_state).
 """
 
 from __future__ import annotations
@@ -43,14 +47,17 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
+from tf2_msgs.msg import TFMessage
 
 from . import params
+from .frame_tree import FrameTree
 from .grid import MapCapacityError
 from .map_io import write_map_pair
 from .mapper import OnlineMapper
 from .node_state import StateFile, path_error
 from .params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
 from .pipeline import PAUSED, pipeline_from_params
+from .pose_sync import PoseSource, TfPoses
 from .ros_messages import (
     diagnostic_array,
     map_metadata,
@@ -78,6 +85,15 @@ POSE_QOS = QoSProfile(
     depth=100, reliability=QoSReliabilityPolicy.BEST_EFFORT, durability=QoSDurabilityPolicy.VOLATILE
 )
 """Best effort, like the scans, so reliable and best-effort pose publishers both match."""
+TF_QOS = QoSProfile(
+    depth=100, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.VOLATILE
+)
+TF_STATIC_QOS = QoSProfile(
+    depth=100, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
+)
+"""tf2_ros's DynamicListenerQoS and StaticListenerQoS: a late joiner gets every mount."""
+TF_TOPICS = ("/tf", "/tf_static")
+"""Absolute, as tf2_ros subscribes them (a namespaced robot remaps them)."""
 POLL_PERIOD = 0.05
 """Seconds between checks for scans whose wait for a pose has ended."""
 STOP_CHECK_PERIOD = 0.1
@@ -132,7 +148,7 @@ class MrfMapperNode(Node):
             mapper = self.state.load(config) if self.state else OnlineMapper(config)
         except (ValueError, StateError) as error:
             raise StartupError(str(error)) from None
-        self.pipeline = pipeline_from_params(mapper, settings)
+        self.pipeline = pipeline_from_params(mapper, settings, self._pose_source(settings))
         self.pipeline.on_internal_error = self._log_integration_error
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
@@ -146,7 +162,15 @@ class MrfMapperNode(Node):
         self._metadata_pub = self.create_publisher(MapMetaData, "map_metadata", MAP_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
-        self.create_subscription(POSE_MESSAGES[str(settings["pose_type"])], "pose", self._on_pose, POSE_QOS)
+        if settings["pose_source"] == "tf":
+            self.create_subscription(TFMessage, TF_TOPICS[0], lambda msg: self._on_tf(msg, False), TF_QOS)
+            self.create_subscription(
+                TFMessage, TF_TOPICS[1], lambda msg: self._on_tf(msg, True), TF_STATIC_QOS
+            )
+        else:
+            self.create_subscription(
+                POSE_MESSAGES[str(settings["pose_type"])], "pose", self._on_pose, POSE_QOS
+            )
         self.create_service(Trigger, "~/save_map", self._on_save_map)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
@@ -155,14 +179,26 @@ class MrfMapperNode(Node):
         self.create_timer(POLL_PERIOD, self._on_poll_timer)
         if self.state and float(settings["autosave_period"]) > 0.0:
             self.create_timer(float(settings["autosave_period"]), self._on_autosave_timer)
+        poses = (
+            "scans placed by TF" if settings["pose_source"] == "tf" else f"'{settings['pose_type']}' poses"
+        )
         self.get_logger().info(
-            f"mapping '{settings['pose_type']}' poses in '{settings['map_frame']}' at "
-            f"{mapper.resolution} m per cell, kernel {settings['kernel_mode']}"
+            f"mapping {poses} in '{settings['map_frame']}' at {mapper.resolution} m per cell, "
+            f"kernel_mode {settings['kernel_mode']}, kernel_size {settings['kernel_size']}"
         )
 
     @property
     def mapper(self) -> OnlineMapper:
         return self.pipeline.mapper
+
+    @staticmethod
+    def _pose_source(settings: dict[str, Value]) -> PoseSource | None:
+        """A frame tree for ``pose_source: tf``; None: the pose topic's (the default)."""
+        if settings["pose_source"] != "tf":
+            return None
+        tree = FrameTree(span=float(settings["pose_buffer_span"]))
+        frame, tolerance = str(settings["map_frame"]).lstrip("/"), float(settings["pose_tolerance"])
+        return TfPoses(tree, frame, tolerance, mount=params.laser_offset(settings))
 
     # -- input ----------------------------------------------------------------------
     def _on_scan(self, msg: LaserScan) -> None:
@@ -175,6 +211,12 @@ class MrfMapperNode(Node):
             self.pipeline.stats.poses_rejected, lambda: self.pipeline.add_pose_msg(msg, self._now())
         )
 
+    def _on_tf(self, msg: TFMessage, static: bool) -> None:
+        self._consume(
+            self.pipeline.stats.transforms_rejected,
+            lambda: self.pipeline.add_transforms_msg(msg, self._now(), static),
+        )
+
     def _on_poll_timer(self) -> None:
         self._consume(self.pipeline.stats.scans_rejected, lambda: self.pipeline.poll(self._now()))
 
@@ -182,16 +224,18 @@ class MrfMapperNode(Node):
         """Run a pipeline call; warn about what it rejected; an unexpected exception counts
         as an ``internal_error`` rejection in ``rejected`` and is logged, never raised."""
         stats = self.pipeline.stats
-        scans_before, poses_before = stats.scans_rejected.copy(), stats.poses_rejected.copy()
+        counters = (
+            ("scan", stats.scans_rejected),
+            ("pose", stats.poses_rejected),
+            ("transform", stats.transforms_rejected),
+        )
+        befores = [counter.copy() for _, counter in counters]
         try:
             action()
         except Exception:
             rejected[INTERNAL_ERROR] += 1
             self._log_internal_error("input")
-        for kind, before, after in (
-            ("scan", scans_before, stats.scans_rejected),
-            ("pose", poses_before, stats.poses_rejected),
-        ):
+        for (kind, after), before in zip(counters, befores, strict=True):
             for reason in after - before:
                 if reason not in (PAUSED, INTERNAL_ERROR):
                     self._reason_logger(kind, reason).warning(
@@ -225,9 +269,12 @@ class MrfMapperNode(Node):
         """One DiagnosticStatus: counters since start, pose buffer, timing, map size."""
         stats = self.pipeline.stats
         scans_rejected = sum(stats.scans_rejected.values())
-        poses_rejected = sum(stats.poses_rejected.values())
+        poses_rejected = sum(stats.poses_rejected.values()) + sum(stats.transforms_rejected.values())
         internal = sum(self.internal_errors.values())
-        internal += stats.scans_rejected[INTERNAL_ERROR] + stats.poses_rejected[INTERNAL_ERROR]
+        internal += sum(
+            counter[INTERNAL_ERROR]
+            for counter in (stats.scans_rejected, stats.poses_rejected, stats.transforms_rejected)
+        )
         rejections = scans_rejected + poses_rejected - stats.scans_rejected[PAUSED] - internal
         failures = self.state.failures if self.state else 0
         new_rejections, new_internal = rejections - self._reported[0], internal - self._reported[1]

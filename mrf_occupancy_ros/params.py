@@ -20,6 +20,8 @@ from .scan import Pose2D
 from .sensor_model import SensorModel
 
 NODE_NAME = "mrf_mapper"
+POSE_SOURCES = ("topic", "tf")
+"""pose_source: the pose topic (of pose_type) with laser_x/y/yaw, or the /tf and /tf_static tree."""
 BAD_STATE = ("refuse", "start_fresh")
 """on_bad_state: exit 2 at start, or keep the unusable state file aside and start an empty map."""
 Value = bool | int | float | str
@@ -66,6 +68,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     # Frames and inputs.
     ParamSpec(
         "map_frame", "map", "Frame of the maps and of the incoming poses.", read_only=True, frame_id=True
+    ),
+    ParamSpec(
+        "pose_source",
+        "topic",
+        "Scans placed by: topic (pose, laser_x/y/yaw) or tf.",
+        True,
+        choices=POSE_SOURCES,
     ),
     ParamSpec("pose_type", POSE_TYPES[0], "Message type on the pose topic.", True, choices=POSE_TYPES),
     ParamSpec("laser_x", 0.0, "Laser position on the robot base, forward (m)."),

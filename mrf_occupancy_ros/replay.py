@@ -2,7 +2,7 @@
 
     mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T ...] [--pose-topic T]
                [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]] [--jobs N]
-               [--live [--rate R]]
+               [--live [--rate R] [--namespace NS]]
 
 BAG is a rosbag2 directory, an .mcap or .db3 file, a ROS 1 .bag file or a folder of them.
 What to map is detected (bag_plan) unless given, and said in one line per bag. With no
@@ -124,12 +124,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--jobs", type=int, default=1, help="map bags in N parallel processes (no clamping)")
     parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
     parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
+    parser.add_argument(
+        "--namespace", default="", metavar="NS", help="--live: the node's namespace (a robot's)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be >= 1")
     if not args.rate > 0.0:
         parser.error("--rate must be > 0")
+    if args.namespace and not args.live:
+        parser.error("--namespace goes with --live")
+    if args.namespace and not args.namespace.startswith("/"):
+        args.namespace = "/" + args.namespace
     if args.timeline is not None and args.timeline < 0.0:
         parser.error("--timeline PERIOD must be > 0")
     return args

@@ -30,6 +30,7 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
+from tf2_msgs.msg import TFMessage
 
 from mrf_occupancy_ros import params
 from mrf_occupancy_ros.conversions import occupancy_values
@@ -41,6 +42,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 SHIPPED = [CONFIG / "mrf_mapper.yaml", CONFIG / "paper.yaml"]
 CUSTOM = {
     "map_frame": "world",
+    "pose_source": "tf",
     "pose_type": "nav_msgs/msg/Odometry",
     "laser_x": 0.1,
     "laser_y": -0.2,
@@ -87,8 +89,8 @@ def launch() -> Iterator[Launcher]:
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda path: path.name)
 def test_shipped_params_files_hold_exactly_the_parameters(path: Path) -> None:
     document = yaml.safe_load(path.read_text())
-    assert list(document) == ["mrf_mapper"] and list(document["mrf_mapper"]) == ["ros__parameters"]
-    values = document["mrf_mapper"]["ros__parameters"]
+    assert list(document) == ["/**"] and list(document["/**"]) == ["ros__parameters"]  # any namespace
+    values = document["/**"]["ros__parameters"]
     assert list(values) == [spec.name for spec in PARAMETERS]
     for spec in PARAMETERS:
         assert type(values[spec.name]) is type(spec.default), spec.name  # 0.0, not 0, for a double
@@ -118,14 +120,29 @@ def test_params_file_sets_every_parameter(launch: Launcher, tmp_path: Path) -> N
     assert node.pipeline.source.mount == Pose2D(0.1, -0.2, 0.5)
     assert node.pipeline.map_frame == "world"
     sync, source = node.pipeline.sync, node.pipeline.source
-    assert (source.tolerance, sync.max_scan_wait, sync.max_waiting, source.buffer.span) == (
+    assert (source.tolerance, sync.max_scan_wait, sync.max_waiting, source.tree.span) == (
         0.2,
         0.25,
         7,
         12.5,
     )
+    subscriptions = {sub.topic_name: sub for sub in node.subscriptions}
+    assert "/pose" not in subscriptions  # pose_source tf: /tf and /tf_static, as tf2_ros listens
+    for topic, durability in (
+        ("/tf", QoSDurabilityPolicy.VOLATILE),
+        ("/tf_static", QoSDurabilityPolicy.TRANSIENT_LOCAL),
+    ):
+        qos = subscriptions[topic].qos_profile
+        assert subscriptions[topic].msg_type is TFMessage
+        assert (qos.reliability, qos.durability, qos.depth) == (
+            QoSReliabilityPolicy.RELIABLE,
+            durability,
+            100,
+        )
+    node, _ = launch(pose_source="topic", pose_type="nav_msgs/msg/Odometry")
     (pose_subscription,) = [sub for sub in node.subscriptions if sub.topic_name == "/pose"]
     assert pose_subscription.msg_type is Odometry
+    assert not [sub for sub in node.subscriptions if sub.topic_name.startswith("/tf")]
     qos = pose_subscription.qos_profile  # best effort: reliable and best-effort publishers match
     assert (qos.reliability, qos.durability, qos.depth) == (
         QoSReliabilityPolicy.BEST_EFFORT,

@@ -17,7 +17,11 @@ import pytest
 from installed import installed_script
 
 from mrf_occupancy_ros.bag_io import BagReader
+from mrf_occupancy_ros.bag_mapping import map_bags
 from mrf_occupancy_ros.bag_messages import grid_values
+from mrf_occupancy_ros.bag_plan import plan_bag
+from mrf_occupancy_ros.map_io import read_map
+from mrf_occupancy_ros.params import load_params_file
 from mrf_occupancy_ros.replay import main
 from mrf_occupancy_ros.sim_cli import Shape, simulate
 
@@ -79,6 +83,87 @@ def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, ros1, 
     assert f"pose_type: {expected_type}" in node_params
     offline_summary = json.loads((offline / "summary.json").read_text())
     assert summary["metrics"]["raw"]["speckle_rate"] == offline_summary["metrics"]["raw"]["speckle_rate"]
+
+
+def test_a_bag_whose_poses_are_in_tf_maps_live_as_offline(tmp_path):
+    """The replay publishes /tf and /tf_static (tf2_msgs/TFMessage) to the node started
+    with pose_source tf: a robot with drifting odometry, a localiser and a laser mount."""
+    shape = Shape(pose_type="tf", laser_mount=(0.15, 0.05, 0.2))
+    simulate("corridor", tmp_path / "tf", seed=5, shape=shape)
+    simulate(
+        "corridor", tmp_path / "pose", seed=5, shape=Shape(pose_type="pose", laser_mount=shape.laser_mount)
+    )
+    offline, online = tmp_path / "offline", tmp_path / "live"
+    assert (
+        main([str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(offline), "--no-progress"])
+        == 0
+    )
+    run = live(
+        [str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(online), "--rate", "8"], 74
+    )
+    assert run.returncode == 0, run.stderr + (online / "mrf_mapper.log").read_text()
+    summary = json.loads((online / "summary.json").read_text())
+    assert (
+        summary["pose_source"] == "tf: map -> odom -> base_link -> laser" and summary["fixed_frame"] == "map"
+    )
+    assert summary["live"]["equal_to_offline"] == {"raw": True, "filtered": True}
+    assert summary["scans_integrated"] == 96 and summary["transforms_rejected"] == {}
+    assert "pose_source: tf" in (online / "mrf_mapper_params.yaml").read_text()
+    values = {**load_params_file(CORRIDOR_PARAMS), "laser_x": 0.15, "laser_y": 0.05, "laser_yaw": 0.2}
+    by_pose = map_bags([plan_bag(tmp_path / "pose")], values).mapper  # the same run, poses on a topic
+    node_raw = read_map(online / "map_raw.yaml")
+    assert node_raw.values.shape == by_pose.shape and node_raw.origin[:2] == pytest.approx(by_pose.origin)
+    known = (node_raw.values >= 0) | (by_pose.raw_values >= 0)
+    assert np.mean(node_raw.values[known] == by_pose.raw_values[known]) > 0.99
+
+
+def test_two_namespaced_robots_map_two_bags_on_one_domain(tmp_path):
+    """Two nodes in /robot1 and /robot2 on one ROS_DOMAIN_ID, each fed its own bag at the
+    same time; the params file's /** key sets sigma2 in both (their filtered maps equal the
+    offline ones made with sigma2 0.5, not the default 0.25)."""
+    params = tmp_path / "params.yaml"
+    params.write_text(CORRIDOR_PARAMS.read_text().replace("sigma2: 0.25", "sigma2: 0.5"))
+    assert "sigma2: 0.5" in params.read_text() and "/**:" in params.read_text()
+    simulate("corridor", tmp_path / "one", seed=8, shape=Shape(pose_type="pose"))
+    simulate("corridor", tmp_path / "two", seed=9, shape=Shape(pose_type="tf"))
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID="75",
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        AMENT_PREFIX_PATH=sys.prefix,
+    )
+    runs = [
+        subprocess.Popen(
+            [
+                str(REPLAY),
+                str(tmp_path / name),
+                "--params",
+                str(params),
+                "--out",
+                str(tmp_path / f"out_{name}"),
+                "--live",
+                "--rate",
+                "4",
+                "--namespace",
+                f"/robot{k}",
+                "--no-progress",
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for k, name in ((1, "one"), (2, "two"))
+    ]
+    for run in runs:
+        _, err = run.communicate(timeout=120)
+        assert run.returncode == 0, err
+    for k, name in ((1, "one"), (2, "two")):
+        summary = json.loads((tmp_path / f"out_{name}" / "summary.json").read_text())
+        assert summary["live"]["namespace"] == f"/robot{k}"
+        assert summary["live"]["equal_to_offline"] == {"raw": True, "filtered": True}
+        assert summary["scans_integrated"] == summary["live"]["node_scans_received"] == 96
+        assert summary["parameters"]["sigma2"] == 0.5
 
 
 def test_live_takes_one_bag(tmp_path):
