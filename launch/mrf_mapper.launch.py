@@ -1,55 +1,69 @@
-"""Start the mrf_mapper node with the installed params file.
+"""Start the mrf_mapper node with the installed params file (or yours).
 
     ros2 launch mrf_occupancy_ros mrf_mapper.launch.py
-    ros2 launch mrf_occupancy_ros mrf_mapper.launch.py params_file:=/path/to/params.yaml \
-        scan_topic:=/front/scan pose_topic:=/robot/pose map_topic:=/map map_raw_topic:=/map_raw
+    ros2 launch mrf_occupancy_ros mrf_mapper.launch.py namespace:=robot1 use_sim_time:=true \
+        params_file:=/path/to/params.yaml scan_topic:=front/scan pose_topic:=amcl_pose
 
-The pose topic's type is the params file's ``pose_type`` (PoseStamped by default; set it
-to nav_msgs/msg/Odometry or geometry_msgs/msg/PoseWithCovarianceStamped there). Poses
-must come at least as often as pose_tolerance allows around each scan's stamp.
+Topic arguments are relative to the namespace. The params file's ``/**:`` key applies to
+the node in any namespace; a params file that does not exist is an error (launch_ros would
+only warn and start the node with its defaults). The pose topic's type is the params
+file's ``pose_type``; with ``pose_source: tf`` the node reads ``tf`` and ``tf_static``
+instead, remapped into the namespace as Nav2's launch files do.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = "mrf_occupancy_ros"
+TOPICS = {
+    "scan": "sensor_msgs/LaserScan input",
+    "pose": "Pose of the base in map_frame (type: pose_type)",
+    "map": "Filtered OccupancyGrid output",
+    "map_raw": "Raw OccupancyGrid output",
+    "map_metadata": "MapMetaData output",
+}
+
+
+class MissingParamsFile(RuntimeError):
+    """The params_file argument names no file."""
+
+
+def mapper_node(context, *args, **kwargs):
+    """The node, once params_file is known to exist."""
+    params_file = LaunchConfiguration("params_file").perform(context)
+    if not os.path.isfile(params_file):
+        raise MissingParamsFile(f"params_file '{params_file}' does not exist")
+    remappings = [(topic, LaunchConfiguration(f"{topic}_topic")) for topic in TOPICS]
+    remappings += [("/tf", "tf"), ("/tf_static", "tf_static")]
+    return [
+        Node(
+            package=PACKAGE,
+            executable="mrf_mapper",
+            name="mrf_mapper",
+            namespace=LaunchConfiguration("namespace"),
+            output="screen",
+            parameters=[params_file, {"use_sim_time": LaunchConfiguration("use_sim_time")}],
+            remappings=remappings,
+        )
+    ]
 
 
 def generate_launch_description() -> LaunchDescription:
     default_params = os.path.join(get_package_share_directory(PACKAGE), "config", "mrf_mapper.yaml")
     arguments = [
+        DeclareLaunchArgument("namespace", default_value="", description="Namespace of the node (a robot's)"),
         DeclareLaunchArgument(
             "params_file", default_value=default_params, description="ROS 2 params file of the mapper"
         ),
-        DeclareLaunchArgument("scan_topic", default_value="scan", description="sensor_msgs/LaserScan input"),
-        DeclareLaunchArgument(
-            "pose_topic", default_value="pose", description="Pose of the base in map_frame (type: pose_type)"
-        ),
-        DeclareLaunchArgument("map_topic", default_value="map", description="Filtered OccupancyGrid output"),
-        DeclareLaunchArgument(
-            "map_raw_topic", default_value="map_raw", description="Raw OccupancyGrid output"
-        ),
         DeclareLaunchArgument("use_sim_time", default_value="false", description="Use the /clock topic"),
+        *(
+            DeclareLaunchArgument(f"{topic}_topic", default_value=topic, description=description)
+            for topic, description in TOPICS.items()
+        ),
     ]
-    mapper = Node(
-        package=PACKAGE,
-        executable="mrf_mapper",
-        name="mrf_mapper",
-        output="screen",
-        parameters=[
-            LaunchConfiguration("params_file"),
-            {"use_sim_time": LaunchConfiguration("use_sim_time")},
-        ],
-        remappings=[
-            ("scan", LaunchConfiguration("scan_topic")),
-            ("pose", LaunchConfiguration("pose_topic")),
-            ("map", LaunchConfiguration("map_topic")),
-            ("map_raw", LaunchConfiguration("map_raw_topic")),
-        ],
-    )
-    return LaunchDescription([*arguments, mapper])
+    return LaunchDescription([*arguments, OpaqueFunction(function=mapper_node)])

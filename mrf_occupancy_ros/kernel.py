@@ -74,7 +74,7 @@ def exact_kernel(sigma2: float = 0.25, eps: float = 1e-3, max_size: int = 1023) 
             break
         if torus >= 4 * max_size:
             raise ValueError(
-                f"exact kernel for sigma2={sigma2} and eps={eps} needs more than "
+                f"exact kernel for sigma2 {sigma2} and exact_eps {eps} needs more than "
                 f"{max_size} x {max_size} cells"
             )
         torus *= 2

@@ -106,8 +106,14 @@ def write_map(
     yaml_path = Path(yaml_path).with_suffix(".yaml")
     image_path = yaml_path.with_suffix(".pgm")
     pixels = occupancy_to_pixels(values, mode, occupied_thresh, free_thresh)
-    if mode == "trinary":  # pixel 205 (occupancy 0.196) must load as unknown, not free
-        free_thresh = min(free_thresh, UNKNOWN_PIXEL_FREE_THRESH)
+    note = ""
+    if mode == "trinary" and free_thresh > UNKNOWN_PIXEL_FREE_THRESH:
+        note = (
+            f"# free_thresh is {UNKNOWN_PIXEL_FREE_THRESH}, not {free_thresh}: map_server reads the unknown "
+            f"pixel 205 as occupancy 1 - 205/255 = {UNKNOWN_PIXEL_FREE_THRESH},\n# so a larger free_thresh "
+            "would load the unknown cells as free. Occupied and free pixels are unchanged.\n"
+        )
+        free_thresh = UNKNOWN_PIXEL_FREE_THRESH
     header = f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii")
     image_path.write_bytes(header + pixels.tobytes())
     metadata = {
@@ -119,7 +125,7 @@ def write_map(
         "occupied_thresh": float(occupied_thresh),
         "free_thresh": float(free_thresh),
     }
-    yaml_path.write_text(yaml.safe_dump(metadata, sort_keys=False, default_flow_style=None))
+    yaml_path.write_text(note + yaml.safe_dump(metadata, sort_keys=False, default_flow_style=None))
     return yaml_path
 
 

@@ -153,6 +153,7 @@ class MrfMapperNode(Node):
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
         self._published_revision: int | None = None
+        self._changed: tuple[int, int] | None = None  # node time (ns), scans integrated then
         self._reported = (0, 0, 0)  # rejections, internal errors, state save failures: last diagnostics
 
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -253,14 +254,26 @@ class MrfMapperNode(Node):
         rows, cols = mapper.shape
         if mapper.revision == self._published_revision or rows * cols == 0:
             return
-        newest = self.pipeline.stats.newest_integrated_stamp_ns
-        stamp = time_msg(newest if newest is not None else self.get_clock().now().nanoseconds)
+        stamp = time_msg(self._map_stamp_ns())
         header = Header(stamp=stamp, frame_id=str(self._settings["map_frame"]))
         info = map_metadata(mapper.resolution, mapper.origin, mapper.shape, stamp)
         self._map_pub.publish(occupancy_grid(header, info, mapper.filtered_values))
         self._map_raw_pub.publish(occupancy_grid(header, info, mapper.raw_values))
         self._metadata_pub.publish(info)
         self._published_revision = mapper.revision
+
+    def _mark_change(self) -> None:
+        """Remember that the maps changed without a scan (a parameter change, a reset)."""
+        self._changed = (self.get_clock().now().nanoseconds, self.pipeline.stats.scans_integrated)
+
+    def _map_stamp_ns(self) -> int:
+        """The stamp of the maps: the newest integrated scan's, or the time of the last
+        change made without a scan if no scan was integrated since."""
+        stats = self.pipeline.stats
+        newest = stats.newest_integrated_stamp_ns
+        if self._changed is not None and (newest is None or stats.scans_integrated == self._changed[1]):
+            return self._changed[0]
+        return newest if newest is not None else self.get_clock().now().nanoseconds
 
     def _on_diagnostics_timer(self) -> None:
         self._guarded("diagnostics", self.publish_diagnostics)
@@ -339,6 +352,7 @@ class MrfMapperNode(Node):
     def reset_maps(self) -> tuple[bool, str]:
         """Clear both maps (the pose buffer and the counters are kept)."""
         self.pipeline.reset()
+        self._mark_change()
         self.get_logger().info("both maps cleared")
         return True, "both maps cleared"
 
@@ -370,6 +384,8 @@ class MrfMapperNode(Node):
         (OnlineMapper.set_filter changes nothing if it raises). The rest is applied post-set."""
         changes = our_values(parameters)
         for name, value in changes.items():
+            if SPECS[name].read_only and value != self._settings[name]:
+                return SetParametersResult(successful=False, reason=f"{name} is read-only: set it at start")
             error = SPECS[name].check(value) or path_error(name, value, live=True)
             if error:
                 return SetParametersResult(successful=False, reason=error)
@@ -401,7 +417,9 @@ class MrfMapperNode(Node):
         if "publish_period" in changed:
             self._publish_timer.timer_period_ns = round(float(settings["publish_period"]) * 1e9)
         if changed.keys() & (FILTER_PARAMETERS | OUTPUT_PARAMETERS):
-            self.get_logger().info(f"now {self.mapper.config.filter} and {self.mapper.config.output}")
+            names = sorted(FILTER_PARAMETERS | OUTPUT_PARAMETERS, key=list(SPECS).index)
+            self.get_logger().info("now " + ", ".join(f"{name} {settings[name]}" for name in names))
+            self._mark_change()
 
     # -- helpers --------------------------------------------------------------------
     def finish(self) -> None:

@@ -120,15 +120,20 @@ def diagnostic_array(
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])
 
 
+READ_ONLY_NOTE = "Read-only at run time: set it at start."
+"""Said in a [start] parameter's description. Its descriptor is not ``read_only``, so that
+setting the value it has (``ros2 param load`` of the params file it started with)
+succeeds; the node refuses any other value (node._validate)."""
+
+
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The descriptor of one parameter: type, description, read_only, range, and choices or
-    "a non-empty frame id" as additional constraints."""
+    """The descriptor of one parameter: type, description, range, and choices or "a
+    non-empty frame id" as additional constraints."""
     kind = type(spec.default)
     descriptor = ParameterDescriptor(
         name=spec.name,
         type=PARAMETER_TYPES[kind],
-        description=spec.description,
-        read_only=spec.read_only,
+        description=f"{spec.description} {READ_ONLY_NOTE}" if spec.read_only else spec.description,
     )
     if spec.choices:
         descriptor.additional_constraints = f"one of: {', '.join(spec.choices)}"

@@ -5,7 +5,6 @@ package's data files installed by setup.py into a temporary prefix.
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
 import types
@@ -20,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = REPO / "launch" / "mrf_mapper.launch.py"
 
 
-TOPICS = ("scan", "pose", "map", "map_raw")
+TOPICS = ("scan", "pose", "map", "map_raw", "map_metadata")
 
 
 class Recorded:
@@ -33,6 +32,14 @@ class Recorded:
 @dataclass(frozen=True)
 class LaunchConfiguration:
     variable_name: str
+
+    def perform(self, context: Any) -> str:
+        return context.launch_configurations[self.variable_name]
+
+
+@dataclass
+class Context:
+    launch_configurations: dict[str, str]
 
 
 @pytest.fixture
@@ -50,12 +57,14 @@ def installed_prefix(tmp_path: Path) -> Path:
 
 @pytest.fixture
 def launch_stand_ins(monkeypatch: pytest.MonkeyPatch) -> dict[str, type]:
-    classes = {
-        name: type(name, (Recorded,), {}) for name in ("LaunchDescription", "DeclareLaunchArgument", "Node")
-    }
+    names = ("LaunchDescription", "DeclareLaunchArgument", "OpaqueFunction", "Node")
+    classes = {name: type(name, (Recorded,), {}) for name in names}
     modules = {
         "launch": {"LaunchDescription": classes["LaunchDescription"]},
-        "launch.actions": {"DeclareLaunchArgument": classes["DeclareLaunchArgument"]},
+        "launch.actions": {
+            "DeclareLaunchArgument": classes["DeclareLaunchArgument"],
+            "OpaqueFunction": classes["OpaqueFunction"],
+        },
         "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
         "launch_ros": {},
         "launch_ros.actions": {"Node": classes["Node"]},
@@ -67,15 +76,8 @@ def launch_stand_ins(monkeypatch: pytest.MonkeyPatch) -> dict[str, type]:
     return classes
 
 
-def test_launch_file_is_valid_python_with_the_entry_point() -> None:
-    tree = ast.parse(LAUNCH_FILE.read_text(), filename=str(LAUNCH_FILE))
-    functions = [node.name for node in tree.body if isinstance(node, ast.FunctionDef)]
-    assert "generate_launch_description" in functions
-    compile(tree, str(LAUNCH_FILE), "exec")
-
-
 def test_launch_starts_the_installed_node_with_the_installed_params_file(
-    installed_prefix: Path, launch_stand_ins: dict[str, type], monkeypatch: pytest.MonkeyPatch
+    installed_prefix: Path, launch_stand_ins: dict[str, type], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(installed_prefix))
     share = installed_prefix / "share" / "mrf_occupancy_ros"
@@ -89,20 +91,35 @@ def test_launch_starts_the_installed_node_with_the_installed_params_file(
     arguments = {
         a.args[0]: a.kwargs for a in entities if isinstance(a, launch_stand_ins["DeclareLaunchArgument"])
     }
-    (node,) = [entity for entity in entities if isinstance(entity, launch_stand_ins["Node"])]
+    (opaque,) = [entity for entity in entities if isinstance(entity, launch_stand_ins["OpaqueFunction"])]
 
-    assert set(arguments) == {"params_file", "use_sim_time", *(f"{topic}_topic" for topic in TOPICS)}
+    assert set(arguments) == {
+        "namespace",
+        "params_file",
+        "use_sim_time",
+        *(f"{topic}_topic" for topic in TOPICS),
+    }
     assert all(kwargs.get("description") for kwargs in arguments.values())
     params_file = Path(arguments["params_file"]["default_value"])
     assert params_file == share / "config" / "mrf_mapper.yaml" and params_file.is_file()
-    assert list(yaml.safe_load(params_file.read_text())) == [node.kwargs["name"]]
-
-    setup_py = (REPO / "setup.py").read_text()
-    assert node.kwargs["package"] == "mrf_occupancy_ros"
-    assert f'"{node.kwargs["executable"]} = mrf_occupancy_ros.node:main"' in setup_py
-    assert node.kwargs["parameters"][0] == LaunchConfiguration("params_file")
-    assert node.kwargs["parameters"][1] == {"use_sim_time": LaunchConfiguration("use_sim_time")}
-    assert dict(node.kwargs["remappings"]) == {
-        topic: LaunchConfiguration(f"{topic}_topic") for topic in TOPICS
-    }
+    assert list(yaml.safe_load(params_file.read_text())) == ["/**"]  # applies in any namespace
     assert [arguments[f"{topic}_topic"]["default_value"] for topic in TOPICS] == list(TOPICS)
+
+    given = {name: kwargs["default_value"] for name, kwargs in arguments.items()}
+    (node,) = opaque.kwargs["function"](Context({**given, "namespace": "robot1"}))
+    setup_py = (REPO / "setup.py").read_text()
+    assert node.kwargs["package"] == "mrf_occupancy_ros" and node.kwargs["name"] == "mrf_mapper"
+    assert f'"{node.kwargs["executable"]} = mrf_occupancy_ros.node:main"' in setup_py
+    assert node.kwargs["namespace"] == LaunchConfiguration("namespace")
+    assert node.kwargs["parameters"] == [
+        str(params_file),
+        {"use_sim_time": LaunchConfiguration("use_sim_time")},
+    ]
+    assert dict(node.kwargs["remappings"]) == {
+        **{topic: LaunchConfiguration(f"{topic}_topic") for topic in TOPICS},
+        "/tf": "tf",
+        "/tf_static": "tf_static",
+    }
+    missing = tmp_path / "nowhere.yaml"
+    with pytest.raises(RuntimeError, match=f"params_file '{missing}' does not exist"):
+        opaque.kwargs["function"](Context({**given, "params_file": str(missing)}))

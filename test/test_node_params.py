@@ -4,6 +4,7 @@ live changes through the parameter service (kernel, output, offsets; bad values 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from dds_helpers import (
     snapshot,
 )
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.msg import Log, ParameterType
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
@@ -168,8 +169,9 @@ def test_parameters_are_declared_with_descriptors(launch: Launcher) -> None:
     for spec, descriptor in zip(PARAMETERS, descriptors, strict=True):
         assert descriptor.name == spec.name
         assert descriptor.type == types[type(spec.default)]
-        assert descriptor.description == spec.description
-        assert descriptor.read_only == spec.read_only
+        read_only = " Read-only at run time: set it at start." if spec.read_only else ""
+        assert descriptor.description == spec.description + read_only
+        assert not descriptor.read_only  # so that setting the value it has succeeds (ros2 param load)
         ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
         if spec.low is None and spec.high is None:
             assert not ranges, spec.name
@@ -181,6 +183,20 @@ def test_parameters_are_declared_with_descriptors(launch: Launcher) -> None:
         assert all(choice in descriptor.additional_constraints for choice in spec.choices)
         assert ("non-empty frame id" in descriptor.additional_constraints) == spec.frame_id, spec.name
     assert {spec.name for spec in PARAMETERS if spec.read_only} >= {"resolution", "pose_type", "map_frame"}
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda path: path.name)
+def test_loading_the_params_file_a_node_started_with_succeeds(launch: Launcher, path: Path) -> None:
+    """What ``ros2 param load`` does: set every parameter of the file at once; the
+    read-only ones keep the values they have, so none fails."""
+    node, harness = launch(cli_args=["--ros-args", "--params-file", str(path)], fast=False)
+    values = load_params_file(path)
+    results = harness.set_parameters("mrf_mapper", **values)
+    assert [(r.successful, r.reason) for r in results] == [(True, "")] * len(values)
+    (result,) = harness.set_parameters("mrf_mapper", resolution=values["resolution"] * 2)
+    assert (result.successful, result.reason) == (False, "resolution is read-only: set it at start")
+    assert node.mapper.resolution == values["resolution"] and not node.internal_errors
 
 
 def mapped_node(launch: Launcher, count: int = 12, **overrides: Any) -> tuple[Any, Any, Any, Any]:
@@ -220,9 +236,20 @@ def test_live_kernel_change_refilters_the_raw_map(launch: Launcher) -> None:
     before = grid_array(maps.latest).copy()
     np.testing.assert_array_equal(before, reference.filtered_values)
 
+    rosout = harness.inbox(Log, "/rosout", 100)
+    changed_at = time.time()
     results = harness.set_parameters("mrf_mapper", sigma2=0.5, kernel_size=5)
     assert all(result.successful for result in results), [result.reason for result in results]
     published = wait_for_new_map(harness, maps)
+    # the republished map carries the time of the change, not the old scan's stamp
+    stamp = maps.latest.header.stamp
+    assert stamp != scan_msgs[-1].header.stamp and abs(stamp.sec + 1e-9 * stamp.nanosec - changed_at) < 5.0
+    harness.spin_until(lambda: any("kernel_size 5" in m.msg for m in rosout.messages), "the log line")
+    line = [m.msg for m in rosout.messages if m.msg.startswith("now ")][-1]  # one per parameter set
+    assert line == (
+        "now kernel_mode paper, kernel_size 5, sigma2 0.5, exact_eps 0.001, filter_mode linear, "
+        "output_mode trinary, occupied_thresh 0.65, free_thresh 0.25"
+    )
     expected = batch_filtered(reference.raw, reference.observed, mrf_kernel(5, 0.5))
     np.testing.assert_array_equal(published, expected)
     assert not np.array_equal(published, before)
@@ -272,8 +299,8 @@ BAD_VALUES = [
     ("kernel_mode", "bogus", "kernel_mode must be one of"),
     ("free_thresh", 0.9, "free_thresh"),  # above occupied_thresh: refused by OutputConfig
     ("output_mode", "raw", "output_mode must be one of"),
-    ("resolution", 0.2, "read-only"),
-    ("map_frame", "", "read-only"),
+    ("resolution", 0.2, "resolution is read-only: set it at start"),
+    ("map_frame", "", "map_frame is read-only: set it at start"),
     ("sigma2", 1, "type"),  # an integer for a double
 ]
 
@@ -302,10 +329,11 @@ def test_bad_values_are_refused_and_change_nothing(launch: Launcher) -> None:
     assert not result.successful and "free_thresh" in result.reason
     assert node.get_parameter("sigma2").value == 0.25 and node.mapper.config.filter.sigma2 == 0.25
     assert snapshot(node.mapper) == before
-    # map_frame is read-only, so rclpy refuses it before the on-set callback runs (BAD_VALUES);
-    # the callback refuses an empty frame id on its own too (at start: exit 2, test_node_process).
-    for empty in ("", "/"):
-        result = node._validate_parameters([Parameter("map_frame", value=empty)])
-        assert not result.successful and "map_frame must be a non-empty frame id" in result.reason, empty
+    # map_frame is read-only at run time: its own value is accepted (ros2 param load), any
+    # other refused, an empty one too (at start an empty one exits 2: test_node_process)
+    assert node._validate_parameters([Parameter("map_frame", value="map")]).successful
+    for other in ("", "/", "world"):
+        result = node._validate_parameters([Parameter("map_frame", value=other)])
+        assert not result.successful and result.reason == "map_frame is read-only: set it at start", other
     assert node.pipeline.map_frame == node.get_parameter("map_frame").value == "map"
     assert not node.internal_errors

@@ -45,7 +45,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "config" / "mrf_mapper.yaml"
 def params_file(tmp_path: Path, **overrides: Any) -> Path:
     """The shipped params file with FAST and ``overrides`` applied."""
     document = yaml.safe_load(CONFIG.read_text())
-    document["mrf_mapper"]["ros__parameters"].update(FAST, **overrides)
+    document["/**"]["ros__parameters"].update(FAST, **overrides)
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(document))
     return path
