@@ -34,7 +34,10 @@ NUMPY_INCLUDE=$("$PY" -c 'import numpy; print(numpy.get_include())')
 
 # One plain CMake build per package, installed into the venv prefix (lib/, include/,
 # share/, lib/python3.X/site-packages/). Packages are built in name order: one that
-# depends on another here must sort after it.
+# depends on another here must sort after it. AMENT_CMAKE_ENVIRONMENT_GENERATION also
+# writes ament's prefix-level setup.bash / local_setup.* into the venv, as /opt/ros/jazzy
+# has them (the wheels already ship each package's share/<pkg>/local_setup.*): the venv
+# is then an underlay colcon can chain (no "doesn't contain any 'local_setup.*' files").
 for source in "$INTERFACES"/*/; do
   name=$(basename "$source")
   build=$VENV/build/interfaces/$name
