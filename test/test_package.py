@@ -1,4 +1,5 @@
-"""The package builds with colcon into a proper ROS install, and the installed node runs.
+"""The workspace (this package and interfaces/) builds with colcon into a proper ROS
+install, package.xml declares what the code imports, and the installed node runs.
 
 `ros2 run mrf_occupancy_ros mrf_mapper` executes <prefix>/lib/mrf_occupancy_ros/mrf_mapper,
 so that is the file started here (the ros2 CLI itself is not available as a wheel).
@@ -6,7 +7,9 @@ so that is the file started here (the ros2 CLI itself is not available as a whee
 
 from __future__ import annotations
 
+import ast
 import configparser
+import json
 import os
 import re
 import shutil
@@ -14,13 +17,40 @@ import signal
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "mrf_occupancy_ros"
-DOMAIN_ID = "91"
+DOMAIN_ID = "97"
+ROSDEP_KEYS = {
+    "ament_index_python": "ament_index_python",
+    "builtin_interfaces": "builtin_interfaces",
+    "diagnostic_msgs": "diagnostic_msgs",
+    "geometry_msgs": "geometry_msgs",
+    "hypothesis": "python3-hypothesis",
+    "launch": "launch",
+    "launch_ros": "launch_ros",
+    "llvmlite": "python3-numba",  # numba's compiler; no key of its own
+    "mcap": None,  # no rosdep key in ros/rosdistro: named in a package.xml comment instead
+    "nav_msgs": "nav_msgs",
+    "numba": "python3-numba",
+    "numpy": "python3-numpy",
+    "pytest": "python3-pytest",
+    "rcl_interfaces": "rcl_interfaces",
+    "rclpy": "rclpy",
+    "rosbags": "python3-rosbags-pip",
+    "scipy": "python3-scipy",
+    "sensor_msgs": "sensor_msgs",
+    "std_msgs": "std_msgs",
+    "std_srvs": "std_srvs",
+    "tf2_msgs": "tf2_msgs",
+    "yaml": "python3-yaml",
+}
+"""The rosdep key (ros/rosdistro: a Jazzy package or rosdep/python.yaml) of each
+third-party module the code imports."""
 
 
 def console_scripts() -> list[str]:
@@ -29,31 +59,59 @@ def console_scripts() -> list[str]:
     return re.findall(r'"(\w+) = mrf_occupancy_ros\.\w+:main"', text)
 
 
+def third_party_imports() -> dict[str, set[str]]:
+    """Top-level modules imported anywhere in the package, launch files and tests that are
+    neither the standard library nor ours, each with the folders that import it."""
+    local = {PACKAGE} | {path.stem for path in (REPO / "test").glob("*.py")}
+    found: dict[str, set[str]] = {}
+    for folder in (PACKAGE, "launch", "test"):
+        for path in (REPO / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    names = [alias.name for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    names = [node.module]
+                else:
+                    continue
+                for top in {name.split(".")[0] for name in names}:
+                    if top not in sys.stdlib_module_names and top not in local:
+                        found.setdefault(top, set()).add(folder)
+    return found
+
+
+def declared(*tags: str) -> set[str]:
+    """The keys of package.xml's dependency elements ``tags``."""
+    root = ET.parse(REPO / "package.xml").getroot()
+    return {element.text.strip() for tag in tags for element in root.iter(tag) if element.text}
+
+
 @pytest.fixture(scope="module")
-def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The README's workspace build, in a shell with nothing of ROS set up but the venv's
+    setup.bash: this package and interfaces/tf2_msgs, built and installed into a temporary
+    install base. colcon must not warn (its AMENT_PREFIX_PATH check included)."""
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
     assert colcon, "colcon is installed by the set-up"
     work = tmp_path_factory.mktemp("colcon")
+    command = (
+        f'source "{sys.prefix}/setup.bash" && "{colcon}" --log-base "{work}/log" build'
+        f' --base-paths . interfaces --build-base "{work}/build" --install-base "{work}/install"'
+    )
+    env = {name: value for name, value in os.environ.items() if not name.startswith(("AMENT_", "COLCON_"))}
+    for name in ("CMAKE_PREFIX_PATH", "PYTHONPATH", "LD_LIBRARY_PATH", "VIRTUAL_ENV"):
+        env.pop(name, None)
     result = subprocess.run(
-        [
-            colcon,
-            "--log-base",
-            str(work / "log"),
-            "build",
-            "--base-paths",
-            str(REPO),
-            "--build-base",
-            str(work / "build"),
-            "--install-base",
-            str(work / "install"),
-        ],
-        cwd=work,
-        capture_output=True,
-        text=True,
-        timeout=300,
+        ["bash", "-c", command], cwd=REPO, env=env, capture_output=True, text=True, timeout=600
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return work / "install" / PACKAGE
+    warnings = [line for line in result.stderr.splitlines() if "WARNING" in line]
+    assert not warnings, warnings
+    return work / "install"
+
+
+@pytest.fixture(scope="module")
+def install(workspace: Path) -> Path:
+    return workspace / PACKAGE
 
 
 def test_setup_cfg_puts_scripts_where_ros2_run_looks() -> None:
@@ -89,7 +147,7 @@ def test_package_xml_declares_the_runtime_dependencies() -> None:
     text = (REPO / "package.xml").read_text()
     assert '<package format="3">' in text
     assert "<build_type>ament_python</build_type>" in text
-    for dependency in (
+    assert declared("exec_depend", "depend") >= {
         "rclpy",
         "sensor_msgs",
         "nav_msgs",
@@ -97,11 +155,68 @@ def test_package_xml_declares_the_runtime_dependencies() -> None:
         "std_msgs",
         "std_srvs",
         "diagnostic_msgs",
+        "rcl_interfaces",
+        "builtin_interfaces",
+        "tf2_msgs",
+        "launch",
+        "launch_ros",
+        "ament_index_python",
         "python3-numpy",
         "python3-scipy",
-    ):
-        assert f"<exec_depend>{dependency}</exec_depend>" in text
-    assert "<test_depend>python3-pytest</test_depend>" in text
+        "python3-numba",
+        "python3-yaml",
+        "python3-rosbags-pip",
+    }
+    assert declared("test_depend") >= {"python3-pytest", "python3-hypothesis"}
+
+
+def test_package_xml_declares_every_imported_third_party_module() -> None:
+    """A module the package or the launch files import is an exec_depend; one only the
+    tests import may be a test_depend. A module with no rosdep key is named in package.xml."""
+    text = (REPO / "package.xml").read_text()
+    imports = third_party_imports()
+    assert {"numpy", "rclpy", "launch_ros", "pytest"} <= set(imports)
+    unmapped = sorted(set(imports) - set(ROSDEP_KEYS))
+    assert not unmapped, f"add these modules' rosdep keys to ROSDEP_KEYS and package.xml: {unmapped}"
+    for module, folders in sorted(imports.items()):
+        key = ROSDEP_KEYS[module]
+        if key is None:
+            assert module in text, module
+            continue
+        allowed = declared("exec_depend", "depend")
+        if folders == {"test"}:
+            allowed |= declared("test_depend")
+        assert key in allowed, f"{module} (imported in {sorted(folders)}) needs {key} in package.xml"
+
+
+def test_the_workspace_setup_bash_finds_tf2_msgs_and_the_mapper(workspace: Path) -> None:
+    """With nothing but `source install/setup.bash`, a fresh Python imports the workspace's
+    tf2_msgs and finds mrf_mapper where `ros2 run` looks (the package's prefix, lib/PACKAGE)."""
+    assert (workspace / "setup.bash").is_file()
+    assert (workspace / "tf2_msgs" / "share" / "tf2_msgs" / "msg" / "TFMessage.msg").is_file()
+    probe = (
+        "import json, os\n"
+        "import tf2_msgs\n"
+        "from ament_index_python.packages import get_package_prefix\n"
+        "from tf2_msgs.msg import TFMessage\n"
+        "TFMessage.__class__.__import_type_support__()\n"
+        "prefix = get_package_prefix('mrf_occupancy_ros')\n"
+        "mapper = os.path.join(prefix, 'lib', 'mrf_occupancy_ros', 'mrf_mapper')\n"
+        "print(json.dumps([os.path.realpath(tf2_msgs.__file__), mapper]))\n"
+    )
+    env = {"HOME": os.environ.get("HOME", "/"), "PATH": "/usr/bin:/bin"}
+    result = subprocess.run(
+        ["bash", "-c", f'source "{workspace}/setup.bash" && exec "{sys.executable}" -c "$0"', probe],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 0, result.stderr
+    module, mapper = json.loads(result.stdout)
+    assert Path(module).is_relative_to(os.path.realpath(workspace / "tf2_msgs")), module
+    assert Path(mapper) == workspace / PACKAGE / "lib" / PACKAGE / "mrf_mapper"
+    assert os.access(mapper, os.X_OK)
 
 
 def test_installed_mapper_comes_up_and_stops_cleanly(install: Path) -> None:
