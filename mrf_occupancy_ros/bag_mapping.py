@@ -33,6 +33,7 @@ from .bag_messages import NS, grid_values
 from .bag_plan import BagPlan
 from .bag_writer import mcap_file
 from .frame_tree import FrameTree
+from .heldout import HeldOutScan
 from .map_timeline import MapTimeline
 from .mapper import InsertResult, MapperConfig, OnlineMapper
 from .messages import frame_id
@@ -40,20 +41,31 @@ from .metrics import ScanView, truth_from_grid
 from .params import Value, laser_offset, mapper_config
 from .pipeline import PipelineStats, ScanPipeline, pipeline_from_params, topic_poses
 from .pose_sync import PoseSource, TfPoses
-from .scan import LaserScan, Pose2D
+from .scan import LaserScan, Pose2D, validate_pose, validate_scan
 from .worlds import World
 
 
 class TrackedMapper(OnlineMapper):
     """An OnlineMapper that also remembers where each integrated scan was taken and which
-    beams it had (``views``), so the observable cells can be worked out for metrics."""
+    beams it had (``views``), so the observable cells can be worked out for metrics; with
+    ``holdout_every`` k > 0 it keeps every k-th scan it is given out of the map, in
+    ``held_out`` (heldout.py), and integrates the others."""
 
-    def __init__(self, config: MapperConfig, track: bool):
+    def __init__(self, config: MapperConfig, track: bool, holdout_every: int = 0):
         super().__init__(config)
         self.track = track
         self.views: list[ScanView] = []
+        self.holdout_every = holdout_every
+        self.held_out: list[HeldOutScan] = []
+        self._given = 0
 
     def insert_scan(self, scan: LaserScan, laser_pose: Pose2D) -> InsertResult:
+        self._given += 1
+        if self.holdout_every and self._given % self.holdout_every == 0:
+            validate_scan(scan)
+            validate_pose(laser_pose)
+            self.held_out.append(HeldOutScan(scan, laser_pose))
+            return InsertResult(0, None)
         result = super().insert_scan(scan, laser_pose)
         if self.track:
             angles = scan.angle_min + scan.angle_increment * np.arange(scan.ranges.size)
@@ -206,9 +218,10 @@ def map_bag(
     return run
 
 
-def _map_bag_alone(plan: BagPlan, values: dict[str, Value], track: bool) -> BagRun:
+def _map_bag_alone(plan: BagPlan, values: dict[str, Value], track: bool, holdout_every: int) -> BagRun:
     """map_bag into a fresh mapper (the work of one parallel job)."""
-    return map_bag(plan, bag_pipeline(plan, TrackedMapper(mapper_config(values), track), values))
+    mapper = TrackedMapper(mapper_config(values), track, holdout_every)
+    return map_bag(plan, bag_pipeline(plan, mapper, values))
 
 
 @dataclass
@@ -226,6 +239,12 @@ class MappingResult:
     timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
 
+    @property
+    def held_out(self) -> list[HeldOutScan]:
+        """The scans kept out of the map (map_bags' ``holdout_every``), bag by bag."""
+        mappers = {id(run.mapper): run.mapper for run in self.runs}.values()
+        return [scan for mapper in mappers for scan in mapper.held_out]
+
 
 def map_bags(
     plans: list[BagPlan],
@@ -234,18 +253,20 @@ def map_bags(
     timeline_path: Path | None = None,
     progress: Callable[[int], None] | None = None,
     timeline_period: float | None = None,
+    holdout_every: int = 0,
 ) -> MappingResult:
     """Map every bag into one map (see the module docstring for how bags combine) and,
     with ``timeline_path``, write maps.mcap there (the final maps, and the published ones
     every ``timeline_period`` s of bag time if given); ``progress`` is called with the
-    number of scans read so far."""
+    number of scans read so far; ``holdout_every`` k > 0 keeps every k-th scan of each
+    bag out of the map (MappingResult.held_out)."""
     config = mapper_config(values)
     with ExitStack() as stack:
         timeline = None
         if timeline_path is not None:
             writer = stack.enter_context(mcap_file(timeline_path))
             timeline = MapTimeline(writer, timeline_period, plans[0].fixed_frame)
-        result = _map_bags(plans, values, config, jobs, timeline, progress)
+        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every)
         closing = time.perf_counter()
     if timeline is not None:
         result.timeline_seconds = timeline.seconds + time.perf_counter() - closing
@@ -259,6 +280,7 @@ def _map_bags(
     jobs: int,
     timeline: MapTimeline | None,
     progress: Callable[[int], None] | None,
+    holdout_every: int,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
     started = time.perf_counter()
@@ -277,7 +299,7 @@ def _map_bags(
             initializer=signal.signal,  # Ctrl-C stops the parent; workers just end with it
             initargs=(signal.SIGINT, signal.SIG_IGN),
         ) as pool:
-            futures = [pool.submit(_map_bag_alone, plan, values, track) for plan in plans]
+            futures = [pool.submit(_map_bag_alone, plan, values, track, holdout_every) for plan in plans]
             for future in futures:
                 runs.append(future.result())
                 if progress is not None:
@@ -292,10 +314,10 @@ def _map_bags(
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
             timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
-        shared = TrackedMapper(config, track) if config.clamp else None
+        shared = TrackedMapper(config, track, holdout_every) if config.clamp else None
         combined = None
         for index, plan in enumerate(plans):
-            mapper = shared or TrackedMapper(config, track)
+            mapper = shared or TrackedMapper(config, track, holdout_every)
             pipeline = bag_pipeline(plan, mapper, values)
             source = BagMaps(index, mapper, pipeline.stats, None if shared else combined, _newest(runs))
             done = sum(run.stats.scans_received for run in runs)
