@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rosbags.convert.converter import migrate_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos
 from rosbags.rosbag1 import Reader as Ros1Reader
@@ -178,6 +177,8 @@ class BagReader:
     def _to_cdr(self, raw: bytes, source_type: str, msgtype: str) -> bytes:
         if self.is_rosbag2:
             return raw
+        from rosbags.convert.converter import migrate_message  # a slow import, for ROS 1 only
+
         try:
             message = self._reader.deserialize(raw, source_type)
             converted = migrate_message(

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
-from . import compiled
 from .conversions import log_odds, occupancy_values
 from .filter_modes import GateThresholds, gate_thresholds, published_at, value_radius
 from .grid import CellBox
@@ -95,17 +95,18 @@ def apply_cells(
     grid_box: CellBox,
     cells: ScanCells,
     rule: UpdateRule,
-    use_compiled: bool = compiled.AVAILABLE,
+    kernels: ModuleType | None = None,
 ) -> None:
-    """Apply one scan's cells to the layers (see the module docstring)."""
-    if not use_compiled:
+    """Apply one scan's cells to the layers (see the module docstring) with the compiled
+    ``kernels`` (engine.kernels()) or, None, the numpy reference."""
+    if kernels is None:
         apply_cells_numpy(layers, grid_box, cells, rule)
         return
     box, kernel = cells.box, rule.kernel
     trinary = rule.output_mode == "trinary"
     clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
     gate = rule.gate
-    compiled.apply_cells(
+    kernels.apply_cells(
         cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
         grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
         *(_flat(layers[name]) for name in FLAT_LAYERS),
@@ -119,7 +120,7 @@ def apply_cells(
     # The compiled kernel wrote trinary values within the kernel radius; the rest here.
     if rule.filter_enabled and not (trinary and rule.value_radius == kernel.shape[0] // 2):
         radius = rule.value_radius
-        dilated = compiled.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
+        dilated = kernels.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
         _refresh_filtered_values(layers, grid_box, ScanCells(box.dilated(radius), dilated, _NO_DELTA), rule)
 
 

@@ -17,10 +17,11 @@ keeps confident raw obstacles and structures that F would erode; they are refres
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from types import ModuleType
 
 import numpy as np
 
-from . import compiled
+from . import engine
 from .cell_update import UpdateRule, apply_cells
 from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
 from .filter_modes import (
@@ -124,9 +125,11 @@ class OnlineMapper:
         self.grid = GrowingGrid(self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk)
         self.kernel = self.config.filter.kernel()
         self.revision = 0  # incremented whenever any cell value may have changed
-        # The numba kernels (bit-identical to the numpy reference path) when numba is there.
-        self.use_compiled = compiled.AVAILABLE
-        compiled.warm_up()  # loads (or compiles once) the kernels now, not on the first scan
+        self.use_compiled = True
+        """Map with the numba kernels when the engine has them (bit-identical to numpy)."""
+        self.compiled_scans = 0
+        """Scans integrated by the compiled kernels (the others by the numpy engine)."""
+        engine.kernels()  # loads them now, unless a background load was started
 
     # -- geometry -------------------------------------------------------------------
     @property
@@ -195,20 +198,27 @@ class OnlineMapper:
             self.grid.ensure(beams.box.dilated(self.margin))
         except MapCapacityError as error:
             raise ScanRejected(MAP_TOO_LARGE, str(error)) from None
-        cells = scan_cells(beams, self.config.sensor, self.use_compiled)
-        return self._apply_cells(cells) if self._sparse else self._apply_dense(cells.dense())
+        kernels = self._kernels()
+        self.compiled_scans += kernels is not None
+        cells = scan_cells(beams, self.config.sensor, kernels)
+        return self._apply_cells(cells, kernels) if self._sparse else self._apply_dense(cells.dense())
 
     def apply_update(self, update: ScanUpdate) -> InsertResult:
         """Add one update D to L and v_n (*) D to F (the grid must already hold the update's
         box dilated by ``margin``; D is 0 where ``update.observed`` is False)."""
-        return self._apply_cells(ScanCells.of_update(update)) if self._sparse else self._apply_dense(update)
+        cells = ScanCells.of_update(update)
+        return self._apply_cells(cells, self._kernels()) if self._sparse else self._apply_dense(update)
+
+    def _kernels(self) -> ModuleType | None:
+        """The engine's compiled kernels if this mapper uses them and they are loaded."""
+        return engine.kernels() if self.use_compiled else None
 
     @property
     def _sparse(self) -> bool:
         """Updates touch only the scan's cells (else: its whole box, by FFT)."""
         return self.kernel.size <= DIRECT_MAX_TAPS or not self.config.filter_enabled
 
-    def _apply_cells(self, cells: ScanCells) -> InsertResult:
+    def _apply_cells(self, cells: ScanCells, kernels: ModuleType | None) -> InsertResult:
         config, output = self.config, self.config.output
         rule = UpdateRule(
             self.kernel,
@@ -220,7 +230,7 @@ class OnlineMapper:
             config.filter.filter_mode,
             config.sensor.l_occ,
         )
-        apply_cells(self.grid.layers, self.grid.box, cells, rule, self.use_compiled)
+        apply_cells(self.grid.layers, self.grid.box, cells, rule, kernels)
         self.revision += 1
         return InsertResult(int(cells.index.size), cells.box.dilated(self.margin))
 

@@ -25,7 +25,6 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import scipy.ndimage
 
 from .lidar_sim import cast_rays
 from .scan import Pose2D
@@ -133,6 +132,8 @@ def align(
 
 def map_metrics(values: np.ndarray, probability: np.ndarray, truth: World, seen: Visibility) -> MapMetrics:
     """Metrics of one map (values and probabilities already aligned to the truth grid)."""
+    import scipy.ndimage  # on first use: a slow import
+
     near_wall = scipy.ndimage.binary_dilation(truth.occupied, structure=np.ones((3, 3), dtype=bool))
     far_free = seen.free & ~near_wall
     observable = seen.observable

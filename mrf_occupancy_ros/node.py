@@ -49,7 +49,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 from tf2_msgs.msg import TFMessage
 
-from . import params
+from . import engine, params
 from .frame_tree import FrameTree
 from .grid import MapCapacityError
 from .map_io import write_map_pair
@@ -154,6 +154,7 @@ class MrfMapperNode(Node):
         self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
         self._published_revision: int | None = None
         self._changed: tuple[int, int] | None = None  # node time (ns), scans integrated then
+        self._engine_reported = False
         self._reported = (0, 0, 0)  # rejections, internal errors, state save failures: last diagnostics
 
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -278,8 +279,21 @@ class MrfMapperNode(Node):
     def _on_diagnostics_timer(self) -> None:
         self._guarded("diagnostics", self.publish_diagnostics)
 
+    def _report_engine(self) -> None:
+        """Say once that the numba kernels took over from the numpy engine (or could not)."""
+        if self._engine_reported or not engine.ready():
+            return
+        self._engine_reported = True
+        if engine.load_error:
+            self.get_logger().warning(f"numba kernels unusable, mapping with numpy: {engine.load_error}")
+        elif engine.kernels() is not None:
+            self.get_logger().info(
+                f"numba kernels loaded in {engine.load_seconds:.1f} s: they map from now on"
+            )
+
     def publish_diagnostics(self) -> None:
         """One DiagnosticStatus: counters since start, pose buffer, timing, map size."""
+        self._report_engine()
         stats = self.pipeline.stats
         scans_rejected = sum(stats.scans_rejected.values())
         poses_rejected = sum(stats.poses_rejected.values()) + sum(stats.transforms_rejected.values())
@@ -495,6 +509,7 @@ def main(args: list[str] | None = None) -> None:
     stop = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: stop.set())
+    engine.load_in_background()  # the numpy engine maps until the numba kernels are loaded
     try:
         init_ros(args)
         node = MrfMapperNode()

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from . import engine
 from .bag_io import BagError
 from .bag_mapping import BagRun, MappingResult, map_bags
 from .bag_plan import PlanOptions, ReplayError, plan_bag
@@ -224,6 +225,17 @@ def _bag_entry(run: BagRun) -> dict[str, Any]:
     }
 
 
+def engine_summary(result: MappingResult) -> dict[str, Any]:
+    """Which engine mapped the scans: numba's kernels load in the background (their
+    seconds are not mapping time) while the numpy engine maps the first scans."""
+    mappers = {id(run.mapper): run.mapper for run in result.runs}.values()
+    return {
+        "compiled_scans": sum(mapper.compiled_scans for mapper in mappers),
+        "numba_load_seconds": None if engine.load_seconds is None else round(engine.load_seconds, 4),
+        "numba_load_error": engine.load_error,
+    }
+
+
 def nothing_mapped_reason(summary: dict[str, Any]) -> str:
     """Why no scan was integrated, from the summary's counts, in a few words."""
     parts = [f"{summary['scans_read']} scans read"]
@@ -237,6 +249,7 @@ def nothing_mapped_reason(summary: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
+    engine.load_in_background()  # meanwhile the first scans are mapped by the numpy engine
     bags, values, params_source = load_values(args)
     mapper_config(values)  # fail early on a parameter set the core cannot use
     if args.live and len(bags) != 1:
@@ -273,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
             mapper.raw, mapper.filtered,
         )  # fmt: skip
         summary, truth, views = offline_summary(result, args.jobs), result.truth, result.views
+        summary["engine"] = engine_summary(result)
         writing = result.timeline_seconds
     summary["planning_seconds"] = round(planning, 4)
     if summary["scans_integrated"] == 0:

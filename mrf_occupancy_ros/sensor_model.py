@@ -20,10 +20,10 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
-from . import compiled
 from .conversions import log_odds
 from .grid import CellBox
 from .raycast import ray_lengths, traverse
@@ -148,13 +148,13 @@ def rasterize(beams: BeamEnds, model: SensorModel) -> ScanUpdate:
     return ScanUpdate(box, delta.reshape(rows, cols), free.reshape(rows, cols))
 
 
-def scan_cells(beams: BeamEnds, model: SensorModel, use_compiled: bool = compiled.AVAILABLE) -> ScanCells:
+def scan_cells(beams: BeamEnds, model: SensorModel, kernels: ModuleType | None = None) -> ScanCells:
     """The update D of a scan as a cell list: what rasterize gives, cell for cell and bit for
-    bit, by the compiled kernel (``use_compiled``, needs numba) or by rasterize itself."""
-    if not use_compiled:
+    bit, by the compiled ``kernels`` (engine.kernels()) or, None, by rasterize itself."""
+    if kernels is None:
         return ScanCells.of_update(rasterize(beams, model))
     box = beams.box
-    index, occupied = compiled.scan_cells(
+    index, occupied = kernels.scan_cells(
         beams.origin, beams.ends, beams.hit, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0
     )
     return ScanCells(box, index, np.where(occupied, np.float32(model.l_occ), np.float32(model.l_free)))

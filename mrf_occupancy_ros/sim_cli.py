@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rosbags.convert.converter import ConverterError, convert
 
 from .bag_io import BagError
 from .bag_messages import TF_STATIC_TOPIC, TF_TOPIC, laser_scan, odometry, planar_transform, pose_stamped
@@ -145,6 +144,8 @@ def simulate(
     out = Path(out)
     if not shape.ros1:
         return _simulate(world_name, out, storage, seed, shape)
+    from rosbags.convert.converter import ConverterError, convert  # a slow import, for ROS 1 only
+
     staging = out.with_name(f".{out.name}.rosbag2")
     shutil.rmtree(staging, ignore_errors=True)
     try:

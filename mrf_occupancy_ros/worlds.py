@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.ndimage
 
 
 @dataclass(frozen=True)
@@ -42,6 +41,8 @@ class World:
 
     def clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Distance (m) from world points to the nearest occupied cell centre."""
+        import scipy.ndimage  # on first use: a slow import
+
         distance = scipy.ndimage.distance_transform_edt(~self.occupied) * self.resolution
         cols = np.floor((np.asarray(x) - self.origin[0]) / self.resolution).astype(int)
         rows = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(int)

@@ -73,7 +73,7 @@ def test_scan_cells_equal_rasterize(clear):
     model = SensorModel(clear_on_no_return=clear)
     for scan, pose in hokuyo_like(5, 20, clear):
         beams = beam_ends(scan, pose, model, 0.05)
-        fast = scan_cells(beams, model, use_compiled=True)
+        fast = scan_cells(beams, model, compiled)
         reference = rasterize(beams, model)
         assert fast.box == reference.box
         np.testing.assert_array_equal(fast.index, np.flatnonzero(reference.observed))
@@ -108,7 +108,7 @@ CONFIGS = {
 def test_compiled_and_numpy_maps_are_bit_identical(name):
     config = CONFIGS[name]
     fast, reference = OnlineMapper(config), OnlineMapper(config)
-    assert fast.use_compiled
+    assert fast.use_compiled and fast._kernels() is compiled  # loaded by the first mapper
     reference.use_compiled = False
     for scan, pose in hokuyo_like(11, 60, config.sensor.clear_on_no_return):
         assert fast.insert_scan(scan, pose) == reference.insert_scan(scan, pose)
@@ -185,3 +185,16 @@ def test_the_kernels_also_run_as_plain_python():
         compiled_mapper.insert_scan(scan, pose)
     layers = b"".join(array.tobytes() for array in compiled_mapper.grid.layers.values())
     assert plain.stdout.strip() == hashlib.sha256(layers).hexdigest()
+
+
+def test_a_mapper_may_move_from_the_numpy_engine_to_the_kernels_between_scans():
+    """What a node or replay does while numba loads in the background (engine.py)."""
+    config = CONFIGS["gated5_scale_clamp"]
+    moving, reference = OnlineMapper(config), OnlineMapper(config)
+    reference.use_compiled = False
+    for k, (scan, pose) in enumerate(hokuyo_like(12, 30, config.sensor.clear_on_no_return)):
+        moving.use_compiled = k >= 15  # the kernels are ready from the 16th scan on
+        assert moving.insert_scan(scan, pose) == reference.insert_scan(scan, pose)
+    assert (moving.compiled_scans, reference.compiled_scans) == (15, 0)
+    for layer, array in moving.grid.layers.items():
+        assert array.tobytes() == reference.grid[layer].tobytes(), layer

@@ -32,16 +32,17 @@ CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
 REPLAY = installed_script("mrf_replay")
 
 
-def live(args: list[str], domain_id: int) -> subprocess.CompletedProcess[str]:
+def live(args: list[str], domain_id: int, **environment: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ)
     env.update(
         ROS_DOMAIN_ID=str(domain_id),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         AMENT_PREFIX_PATH=sys.prefix,
         PYTHONUNBUFFERED="1",
+        **environment,
     )
     return subprocess.run(
-        [str(REPLAY), *args, "--live", "--no-progress"], env=env, capture_output=True, text=True, timeout=120
+        [str(REPLAY), *args, "--live", "--no-progress"], env=env, capture_output=True, text=True, timeout=180
     )
 
 
@@ -164,6 +165,32 @@ def test_two_namespaced_robots_map_two_bags_on_one_domain(tmp_path):
         assert summary["live"]["equal_to_offline"] == {"raw": True, "filtered": True}
         assert summary["scans_integrated"] == summary["live"]["node_scans_received"] == 96
         assert summary["parameters"]["sigma2"] == 0.5
+
+
+def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_path):
+    """As after a fresh install: numba compiles for many seconds in the background while
+    the numpy engine maps every scan (its maps are the compiled engine's, bit for bit)."""
+    simulate("corridor", tmp_path / "bag", seed=6)
+    run = live(
+        [
+            str(tmp_path / "bag"),
+            "--params",
+            str(CORRIDOR_PARAMS),
+            "--out",
+            str(tmp_path / "out"),
+            "--rate",
+            "2",
+        ],
+        76,
+        NUMBA_CACHE_DIR=str(tmp_path / "empty_cache"),
+    )
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert (
+        summary["scans_read"] == summary["live"]["node_scans_received"] == summary["scans_integrated"] == 96
+    )
+    assert summary["live"]["equal_to_offline"] == {"raw": True, "filtered": True}
+    assert summary["live"]["node_compiled_scans"] < 96  # the numpy engine mapped while numba compiled
 
 
 def test_live_takes_one_bag(tmp_path):

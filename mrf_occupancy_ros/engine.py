@@ -1,0 +1,72 @@
+"""The engine of the per-scan hot path: the numpy reference, or the numba kernels of
+compiled.py. Both give bit-identical maps, so a mapper may move from one to the other
+between two scans.
+
+numba is imported, and its cached machine code loaded (compiled, the first time after an
+install: ten seconds or more), only when asked for. ``kernels()`` loads them in the
+caller's thread, for a library user or a test that wants the compiled path from the
+first scan. A process that must answer at once (the node, a replay) calls
+``load_in_background()`` first: its mappers start on the numpy engine and take the
+kernels for the next scan once they are ready. Without numba (or with NUMBA_DISABLE_JIT)
+there are no kernels and the numpy engine does everything.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from types import ModuleType
+
+_lock = threading.Lock()
+_loaded = threading.Event()
+_kernels: ModuleType | None = None
+_loader: threading.Thread | None = None
+load_seconds: float | None = None
+"""How long loading (or compiling) the kernels took, once they are loaded."""
+load_error: str | None = None
+"""Why a background load failed (the numpy engine then does everything)."""
+
+
+def _load(background: bool = False) -> None:
+    global _kernels, load_seconds, load_error
+    started = time.perf_counter()
+    try:
+        from . import compiled  # imports numba
+
+        compiled.warm_up()  # loads or compiles every kernel
+        _kernels = compiled if compiled.AVAILABLE else None
+    except Exception as error:
+        if not background:
+            raise
+        load_error = f"{type(error).__name__}: {error}"
+    load_seconds = time.perf_counter() - started
+    _loaded.set()
+
+
+def load_in_background() -> None:
+    """Start loading the kernels in a thread of their own (once; later calls do nothing)."""
+    global _loader
+    with _lock:
+        if _loader is None and not _loaded.is_set():
+            _loader = threading.Thread(target=_load, args=(True,), name="numba-kernels", daemon=True)
+            _loader.start()
+
+
+def kernels() -> ModuleType | None:
+    """The compiled kernels: loaded now in this thread unless a background load was
+    started, in which case whatever is ready (None while it is still loading)."""
+    if not _loaded.is_set():
+        with _lock:
+            if _loader is None and not _loaded.is_set():
+                _load()
+    return _kernels
+
+
+def ready() -> bool:
+    """Whether the kernels have been loaded (or found missing)."""
+    return _loaded.is_set()
+
+
+def wait(timeout: float | None = None) -> bool:
+    """Wait for a background load to end; True if it has."""
+    return _loaded.wait(timeout)
