@@ -155,6 +155,7 @@ class MrfMapperNode(Node):
         self._published_revision: int | None = None
         self._changed: tuple[int, int] | None = None  # node time (ns), scans integrated then
         self._engine_reported = False
+        self._filter_before = mapper.config.filter  # the kernel is swapped on-set: see _apply
         self._reported = (0, 0, 0)  # rejections, internal errors, state save failures: last diagnostics
 
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -423,6 +424,8 @@ class MrfMapperNode(Node):
         self._settings.update(changed)
         settings, source = self._settings, self.pipeline.source
         output = params.output_config(settings)
+        remade = output != self.mapper.config.output or self._filter_before != self.mapper.config.filter
+        self._filter_before = self.mapper.config.filter
         if output != self.mapper.config.output:
             self.mapper.set_output(output)
         source.mount = params.laser_offset(settings)
@@ -430,7 +433,7 @@ class MrfMapperNode(Node):
         self.pipeline.sync.max_scan_wait = float(settings["max_scan_wait"])
         if "publish_period" in changed:
             self._publish_timer.timer_period_ns = round(float(settings["publish_period"]) * 1e9)
-        if changed.keys() & (FILTER_PARAMETERS | OUTPUT_PARAMETERS):
+        if remade:  # not for a value set to what it was (ros2 param load)
             names = sorted(FILTER_PARAMETERS | OUTPUT_PARAMETERS, key=list(SPECS).index)
             self.get_logger().info("now " + ", ".join(f"{name} {settings[name]}" for name in names))
             self._mark_change()

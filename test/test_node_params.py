@@ -192,8 +192,13 @@ def test_loading_the_params_file_a_node_started_with_succeeds(launch: Launcher, 
     read-only ones keep the values they have, so none fails."""
     node, harness = launch(cli_args=["--ros-args", "--params-file", str(path)], fast=False)
     values = load_params_file(path)
+    rosout = harness.inbox(Log, "/rosout", 100)
+    revision = node.mapper.revision
     results = harness.set_parameters("mrf_mapper", **values)
     assert [(r.successful, r.reason) for r in results] == [(True, "")] * len(values)
+    harness.spin_for(0.3)
+    assert not [m.msg for m in rosout.messages if m.msg.startswith("now ")]  # nothing was changed
+    assert node.mapper.revision == revision
     (result,) = harness.set_parameters("mrf_mapper", resolution=values["resolution"] * 2)
     assert (result.successful, result.reason) == (False, "resolution is read-only: set it at start")
     assert node.mapper.resolution == values["resolution"] and not node.internal_errors

@@ -245,7 +245,9 @@ def test_installed_mapper_comes_up_and_stops_cleanly(install: Path) -> None:
         probe = rclpy.create_node("package_probe", context=context)
         deadline = time.monotonic() + 60.0
         services: dict[str, list[str]] = {}
-        while time.monotonic() < deadline and "/mrf_mapper/save_map" not in services:
+        while time.monotonic() < deadline and not (
+            "/mrf_mapper/save_map" in services and "mrf_mapper" in probe.get_node_names()
+        ):  # a service may be discovered before its node's name
             assert process.poll() is None, process.communicate()[0]
             time.sleep(0.2)
             services = dict(probe.get_service_names_and_types())

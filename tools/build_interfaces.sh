@@ -52,5 +52,8 @@ for source in "$INTERFACES"/*/; do
     tail -n 40 "$build/build.log" >&2
     fail "building $name failed (whole log: $build/build.log)"
   fi
-  "$PY" -c "import $name.msg" || fail "$name was built but does not import"
+  kinds=$(cd "$source" && ls -d msg srv action 2>/dev/null | tr '\n' ' ')  # what it defines
+  for kind in $kinds; do
+    "$PY" -c "import $name.$kind" || fail "$name was built but $name.$kind does not import"
+  done
 done
