@@ -54,7 +54,9 @@ real-data: $(STAMP)
 filtering: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.filter_study
 
+# OctoMap itself (octomap-python), for item 0's ratio; the C reference builds from ../shared/cref.
 bench: $(STAMP)
+	$(BIN)/pip install --quiet -c constraints.txt octomap-python
 	$(BIN)/mrf_bench --out docs/performance
 
 # The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.

@@ -2,7 +2,9 @@
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
 
-Measures (medians over repeated runs; see bench_core and bench_live): 1. scans/s of the
+Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
+per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
+same scans, as ratios (when the reference and octomap-python are there); 1. scans/s of the
 core's per-scan update with and without the filter, Hokuyo-class scans in a simulated
 building, no-return clearing off and on; 2. per-scan time in a 40 m and a 400 m map;
 3. building both OccupancyGrid messages of a 4000 x 4000 map; 4. the node fed 40 Hz scans
@@ -19,18 +21,20 @@ import os
 import platform
 import signal
 import sys
+import tempfile
 import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import bench_core, compiled
+from . import bench_core, bench_native, compiled
 from .bench_live import LiveError, live
 from .bench_plot import write_plot
-from .bench_scans import hokuyo_scans
+from .bench_scans import RESOLUTION, hokuyo_scans
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATASETS = REPO.parent / "shared" / "datasets"
+DEFAULT_CREF = REPO.parent / "shared" / "cref"
 TARGETS = {
     "filtered_scans_per_s": 400.0,
     "filter_cost_ratio": 1.5,
@@ -82,6 +86,8 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         "workload": workload.as_dict(),
         "targets": TARGETS,
     }
+    log("0. beside the C reference mapper and OctoMap, on the same scans ...")
+    results["native"] = native(args, workload, log)
     log("1. per-scan update, filter on and off ...")
     results["throughput"] = bench_core.throughput(workload, args.repeats, use_compiled)
     log("2. and 5. map size and memory ...")
@@ -100,9 +106,49 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     return results
 
 
+def native(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
+    """Item 0 on the building's scans and, with the datasets, the Intel lab log at 1075 beams."""
+    source = args.cref / "ref_mapper.c"
+    results = {"building": bench_native.compare(workload.scans, "building", source, RESOLUTION, args.repeats)}
+    with tempfile.TemporaryDirectory() as work:
+        intel = bench_native.intel_x6(
+            args.datasets / "intel-lab" / "intel-corrected.log.gz", args.cref / "export_scans.py", Path(work)
+        )
+    if intel is not None:
+        log("   the Intel lab log at 1075 beams ...")
+        results["intel_x6"] = bench_native.compare(intel, "intel_x6", source, RESOLUTION, args.repeats)
+    return results
+
+
+def native_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    for workload, items in results.items():
+        label = f"{workload}, {items['scans']} scans x {items['beams']} beams"
+        for clearing in ("no_clearing", "clear_on_no_return"):
+            item = items[clearing]
+            mode = "clearing on" if clearing == "clear_on_no_return" else "clearing off"
+            if "ratio_to_reference" in item:
+                rows.append((
+                    f"0. scans/s ours / C reference ({label}, {mode})",
+                    f"{item['ours_scans_per_s']:.0f} / {item['reference_scans_per_s']:.0f} "
+                    f"(ratio {item['ratio_to_reference']:.2f}; raw classes agree on "
+                    f"{100 * item['raw_class_agreement']:.2f} %)",
+                    "ratio >= 1, agree >= 99.5 %",
+                ))  # fmt: skip
+            if "ratio_to_octomap" in item:
+                rows.append(
+                    (
+                        f"0. ratio to OctoMap 1.10 ({label}, {mode})",
+                        f"{item['ratio_to_octomap']:.1f}",
+                        ">= 10",
+                    )
+                )
+    return rows
+
+
 def table(results: dict[str, Any]) -> str:
     """The Markdown table of results against the targets."""
-    rows = [("item", "measured", "target")]
+    rows = [("item", "measured", "target"), *native_rows(results.get("native", {}))]
     for name, item in results["throughput"].items():
         label = "no-return clearing on" if name == "clear_on_no_return" else "no-return clearing off"
         rows += [
@@ -173,6 +219,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--live-seconds", type=float, default=60.0, help="0 skips the live item")
     parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs, */*.log.gz")
     parser.add_argument("--numpy", action="store_true", help="the numpy reference path, not numba")
+    parser.add_argument("--cref", type=Path, default=DEFAULT_CREF, help="the C reference mapper's folder")
     args = parser.parse_args(argv)
     if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0:
         print("mrf_bench: --scans and --repeats must be >= 1, --live-seconds >= 0", file=sys.stderr)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from types import ModuleType
 
 import numpy as np
@@ -50,7 +51,7 @@ class UpdateRule:
     filter_mode: str = "linear"
     l_occ: float = log_odds(0.9)
 
-    @property
+    @cached_property
     def gate(self) -> GateThresholds:
         """The gated mode's bounds (filter_modes)."""
         return gate_thresholds(self.occupied_thresh, self.l_occ, self.clamp[0] if self.clamp else None)

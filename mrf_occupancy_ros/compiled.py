@@ -1,7 +1,8 @@
 """Compiled (numba) kernels of the per-scan hot path, bit-identical to the numpy reference.
 
 - ``scan_cells``: the cells a scan's rays visit, each once, ascending in the scan box's
-  row-major order, and which of them are hit end points. Rays are walked with exactly the
+  row-major order, and which of them are hit end points (``walk_rays`` on parts of the
+  rays and ``merged_cells`` give the same, for two threads). Rays are walked with exactly the
   arithmetic of raycast.traverse (the y crossings before the k-th x crossing are
   ceil((first_x + k) * dist_y / dist_x - first_y)), so the cells are the same, ties at
   lattice corners included; sensor_model.rasterize is the numpy reference.
@@ -123,7 +124,8 @@ def _walk_ray(
     start_x: float, start_y: float, end_x: float, end_y: float, box_x0: int, box_y0: int, width: int,
     seen: np.ndarray,
 ) -> int:  # fmt: skip
-    """Mark the cells of one ray (raycast.traverse's order and arithmetic); new cells marked."""
+    """Mark the cells of one ray (raycast.traverse's order and arithmetic); new cells marked.
+    The flat index into the box moves with the cell (+-1 a column, +-width a row)."""
     cell_x, cell_y = math.floor(start_x), math.floor(start_y)
     delta_x, delta_y = math.floor(end_x) - cell_x, math.floor(end_y) - cell_y
     step_x = (delta_x > 0) - (delta_x < 0)
@@ -132,22 +134,67 @@ def _walk_ray(
     distance_x, distance_y = abs(end_x - start_x), abs(end_y - start_y)
     first_x = (cell_x + 1 - start_x) if step_x > 0 else (start_x - cell_x)
     first_y = (cell_y + 1 - start_y) if step_y > 0 else (start_y - cell_y)
-    new = int(_mark(seen, (cell_y - box_y0) * width + cell_x - box_x0))
+    index = (cell_y - box_y0) * width + cell_x - box_x0
+    row_step = step_y * width
+    new = int(_mark(seen, index))
     steps_y = 0
     for k in range(count_x):
         along_y = (first_x + k) * distance_y / distance_x
         before = min(max(np.ceil(along_y - first_y), 0.0), float(count_y))
         while steps_y < before:
-            cell_y += step_y
+            index += row_step
             steps_y += 1
-            new += _mark(seen, (cell_y - box_y0) * width + cell_x - box_x0)
-        cell_x += step_x
-        new += _mark(seen, (cell_y - box_y0) * width + cell_x - box_x0)
+            new += _mark(seen, index)
+        index += step_x
+        new += _mark(seen, index)
     while steps_y < count_y:
-        cell_y += step_y
+        index += row_step
         steps_y += 1
-        new += _mark(seen, (cell_y - box_y0) * width + cell_x - box_x0)
+        new += _mark(seen, index)
     return new
+
+
+@_jit
+def walk_rays(
+    origin: np.ndarray, ends: np.ndarray, hit: np.ndarray, first: int, last: int, box_x0: int, box_y0: int,
+    width: int, seen: np.ndarray, hits: np.ndarray,
+) -> int:  # fmt: skip
+    """Mark in ``seen`` the cells of rays ``first`` to ``last`` - 1 (and their hit end
+    cells in ``hits``): bitmaps over the box, one bit a cell. Returns the cells newly
+    marked. Two parts of a scan can be walked at once, into bitmaps of their own."""
+    count = 0
+    for b in range(first, last):
+        count += _walk_ray(origin[0], origin[1], ends[b, 0], ends[b, 1], box_x0, box_y0, width, seen)
+        if hit[b]:
+            _mark(hits, (math.floor(ends[b, 1]) - box_y0) * width + math.floor(ends[b, 0]) - box_x0)
+    return count
+
+
+@_jit
+def marked_cells(seen: np.ndarray, hits: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(index, occupied) of the ``count`` cells marked in ``seen``, ascending, and whether
+    each is marked in ``hits``."""
+    index = _set_bits(seen, count)
+    occupied = np.empty(count, dtype=np.bool_)
+    for i in range(count):
+        occupied[i] = (hits[index[i] >> 6] >> np.uint64(index[i] & 63)) & _ONE
+    return index, occupied
+
+
+@_jit
+def merged_cells(
+    seen: np.ndarray, hits: np.ndarray, other_seen: np.ndarray, other_hits: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """marked_cells of the union of two parts' bitmaps (``seen`` and ``hits`` get it)."""
+    count = 0
+    for w in range(seen.size):
+        seen[w] |= other_seen[w]
+        hits[w] |= other_hits[w]
+        word = seen[w]
+        while word:
+            count += 1
+            word &= word - _ONE
+    return marked_cells(seen, hits, count)
 
 
 @_jit
@@ -160,16 +207,8 @@ def scan_cells(
     words = (width * height + 63) >> 6
     seen = np.zeros(words, dtype=np.uint64)
     hits = np.zeros(words, dtype=np.uint64)
-    count = 0
-    for b in range(ends.shape[0]):
-        count += _walk_ray(origin[0], origin[1], ends[b, 0], ends[b, 1], box_x0, box_y0, width, seen)
-        if hit[b]:
-            _mark(hits, (math.floor(ends[b, 1]) - box_y0) * width + math.floor(ends[b, 0]) - box_x0)
-    index = _set_bits(seen, count)
-    occupied = np.empty(count, dtype=np.bool_)
-    for i in range(count):
-        occupied[i] = (hits[index[i] >> 6] >> np.uint64(index[i] & 63)) & _ONE
-    return index, occupied
+    count = walk_rays(origin, ends, hit, 0, ends.shape[0], box_x0, box_y0, width, seen, hits)
+    return marked_cells(seen, hits, count)
 
 
 @_jit
@@ -475,3 +514,6 @@ def warm_up() -> None:
         kernel, True, False, -one, one, True, one, -one, True, one, -one, one,
     )  # fmt: skip
     dilated_cells(index, 3, 2, 1)
+    bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]
+    walk_rays(np.array([0.5, 0.5]), np.array([[2.5, 1.5]]), np.array([True]), 0, 1, 0, 0, 3, *bitmaps[:2])
+    merged_cells(*bitmaps)

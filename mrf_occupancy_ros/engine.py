@@ -13,14 +13,17 @@ there are no kernels and the numpy engine does everything.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from types import ModuleType
 
 _lock = threading.Lock()
 _loaded = threading.Event()
 _kernels: ModuleType | None = None
 _loader: threading.Thread | None = None
+_helper: ThreadPoolExecutor | None = None
 load_seconds: float | None = None
 """How long loading (or compiling) the kernels took, once they are loaded."""
 load_error: str | None = None
@@ -70,3 +73,15 @@ def ready() -> bool:
 def wait(timeout: float | None = None) -> bool:
     """Wait for a background load to end; True if it has."""
     return _loaded.wait(timeout)
+
+
+def helper() -> ThreadPoolExecutor | None:
+    """One worker thread for the half of a scan's kernels the caller does not run itself
+    (the kernels release the GIL), or None on a machine with one core."""
+    global _helper
+    if (os.cpu_count() or 1) < 2:
+        return None
+    with _lock:
+        if _helper is None:
+            _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrf-kernels")
+    return _helper

@@ -129,6 +129,8 @@ class OnlineMapper:
         """Map with the numba kernels when the engine has them (bit-identical to numpy)."""
         self.compiled_scans = 0
         """Scans integrated by the compiled kernels (the others by the numpy engine)."""
+        self._rule: UpdateRule | None = None
+        self._rule_for: tuple[MapperConfig | None, np.ndarray | None] = (None, None)
         engine.kernels()  # loads them now, unless a background load was started
 
     # -- geometry -------------------------------------------------------------------
@@ -218,18 +220,28 @@ class OnlineMapper:
         """Updates touch only the scan's cells (else: its whole box, by FFT)."""
         return self.kernel.size <= DIRECT_MAX_TAPS or not self.config.filter_enabled
 
+    @property
+    def rule(self) -> UpdateRule:
+        """What a scan does to the layers under the current configuration and kernel
+        (built again only after set_filter or set_output)."""
+        config_for, kernel_for = self._rule_for
+        if self._rule is None or config_for is not self.config or kernel_for is not self.kernel:
+            config, output = self.config, self.config.output
+            self._rule = UpdateRule(
+                self.kernel,
+                config.filter_enabled,
+                (config.clamp_min, config.clamp_max) if config.clamp else None,
+                output.mode,
+                output.occupied_thresh,
+                output.free_thresh,
+                config.filter.filter_mode,
+                config.sensor.l_occ,
+            )
+            self._rule_for = (self.config, self.kernel)
+        return self._rule
+
     def _apply_cells(self, cells: ScanCells, kernels: ModuleType | None) -> InsertResult:
-        config, output = self.config, self.config.output
-        rule = UpdateRule(
-            self.kernel,
-            config.filter_enabled,
-            (config.clamp_min, config.clamp_max) if config.clamp else None,
-            output.mode,
-            output.occupied_thresh,
-            output.free_thresh,
-            config.filter.filter_mode,
-            config.sensor.l_occ,
-        )
+        rule = self.rule
         apply_cells(self.grid.layers, self.grid.box, cells, rule, kernels)
         self.revision += 1
         return InsertResult(int(cells.index.size), cells.box.dilated(self.margin))

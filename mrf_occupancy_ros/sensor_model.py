@@ -24,11 +24,14 @@ from types import ModuleType
 
 import numpy as np
 
+from . import engine
 from .conversions import log_odds
 from .grid import CellBox
 from .raycast import ray_lengths, traverse
 from .scan import MAX_COORDINATE, LaserScan, Pose2D
 
+PARALLEL_RAYS = 256
+"""Beams from which a scan's rays are walked by two threads (fewer: not worth a hand-off)."""
 MAX_CELLS_PER_BATCH = 1 << 21
 """Ray cells traversed per vectorised batch; bounds the memory of one huge scan."""
 
@@ -150,13 +153,27 @@ def rasterize(beams: BeamEnds, model: SensorModel) -> ScanUpdate:
 
 def scan_cells(beams: BeamEnds, model: SensorModel, kernels: ModuleType | None = None) -> ScanCells:
     """The update D of a scan as a cell list: what rasterize gives, cell for cell and bit for
-    bit, by the compiled ``kernels`` (engine.kernels()) or, None, by rasterize itself."""
+    bit, by the compiled ``kernels`` (engine.kernels()) or, None, by rasterize itself. With
+    the kernels, a scan of PARALLEL_RAYS beams or more is walked in two halves at once (the
+    engine's helper thread takes one), into bitmaps of their own, then merged."""
     if kernels is None:
         return ScanCells.of_update(rasterize(beams, model))
     box = beams.box
-    index, occupied = kernels.scan_cells(
-        beams.origin, beams.ends, beams.hit, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0
-    )
+    width, height, count = box.x1 - box.x0, box.y1 - box.y0, beams.count
+    helper = engine.helper() if count >= PARALLEL_RAYS else None
+    if helper is None:
+        index, occupied = kernels.scan_cells(
+            beams.origin, beams.ends, beams.hit, box.x0, box.y0, width, height
+        )
+    else:
+        words = (width * height + 63) >> 6
+        bitmaps = [np.zeros(words, dtype=np.uint64) for _ in range(4)]
+        rays = (beams.origin, beams.ends, beams.hit)
+        half = count // 2
+        other = helper.submit(kernels.walk_rays, *rays, half, count, box.x0, box.y0, width, *bitmaps[2:])
+        kernels.walk_rays(*rays, 0, half, box.x0, box.y0, width, *bitmaps[:2])
+        other.result()
+        index, occupied = kernels.merged_cells(*bitmaps)
     return ScanCells(box, index, np.where(occupied, np.float32(model.l_occ), np.float32(model.l_free)))
 
 

@@ -3,15 +3,19 @@
 left to the benchmark itself (--live-seconds 0)."""
 
 import gzip
+import importlib.util
 import json
 import xml.etree.ElementTree as ElementTree
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros import bench, bench_core
+from mrf_occupancy_ros import bench, bench_core, bench_native
 from mrf_occupancy_ros.bench_live import cpu_seconds
 from mrf_occupancy_ros.bench_scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -123,3 +127,33 @@ def test_bad_arguments_exit_2_with_one_line(argv, tmp_path, capsys):
         bench.main(["--out", str(tmp_path), *argv])
     assert exit_info.value.code == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+CREF = ROOT.parent / "shared" / "cref"
+
+
+def test_scan_files_round_trip_and_drop_no_returns_without_clearing(workload, tmp_path):
+    path = tmp_path / "scans.bin"
+    bench_native.write_scan_file(path, workload.scans, clearing=True)
+    back = bench_native.read_scan_file(path)
+    assert len(back) == 4
+    for (scan, pose), (again, pose_again) in zip(workload.scans, back, strict=True):
+        np.testing.assert_array_equal(again.ranges, scan.ranges)
+        assert (again.angle_min, again.angle_increment, again.range_max) == pytest.approx(
+            (scan.angle_min, scan.angle_increment, scan.range_max)
+        )
+        assert (pose_again.x, pose_again.y, pose_again.yaw) == (pose.x, pose.y, pose.yaw)
+    bench_native.write_scan_file(path, workload.scans, clearing=False)
+    skipped = bench_native.read_scan_file(path)[0][0].ranges
+    assert np.isnan(skipped[np.isinf(workload.scans[0][0].ranges)]).all()
+
+
+@pytest.mark.skipif(not (CREF / "ref_mapper.c").is_file(), reason="../shared/cref is not here")
+def test_the_c_reference_maps_the_same_scans_into_the_same_raw_classes(workload):
+    result = bench_native.compare(workload.scans, "building", CREF / "ref_mapper.c", 0.05, 1)
+    assert (result["scans"], result["beams"]) == (4, 1081)
+    for clearing in ("no_clearing", "clear_on_no_return"):
+        item = result[clearing]
+        assert item["raw_class_agreement"] >= 0.995, clearing
+        assert item["ours_scans_per_s"] > 0 and item["reference_scans_per_s"] > 0
+        assert ("ratio_to_octomap" in item) == (importlib.util.find_spec("octomap") is not None)
