@@ -18,7 +18,7 @@ it holds (bag_survey) and what the user asked for, each choice with a one-line r
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -48,6 +48,27 @@ class PlanOptions:
     preferred_fixed_frame: str = "map"
     base_frame: str = "base_link"
     truth_topic: str = "/ground_truth"
+
+
+@dataclass(frozen=True)
+class PoseChoice:
+    """What places a bag's scans (the BagPlan fields of that name); ``skewed`` names the
+    moving edges of a TF chain on another clock, with their child frame and shift (s)."""
+
+    pose_topic: str | None
+    pose_type: str | None
+    fixed_frame: str
+    base_frame: str | None
+    pose_source: str
+    timeless: tuple[TransformSample, ...] = ()
+    transforms: tuple[tuple[int, TransformSample], ...] = ()
+    clock_shifts_ns: dict[str, int] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    skewed: dict[str, tuple[str, float]] = field(default_factory=dict)
+
+    def noted(self, *notes: str) -> PoseChoice:
+        """The same choice with ``notes`` said before its own."""
+        return replace(self, notes=(*notes, *self.notes))
 
 
 @dataclass(frozen=True)
@@ -111,7 +132,8 @@ def plan_from_survey(survey: BagSurvey, options: PlanOptions) -> BagPlan:
         "clock_offset_ns": round(reference * NS),
     }
     choice = _pose_choice(survey, options, frames, reference)
-    return BagPlan(**common, **choice)
+    fields = {name: getattr(choice, name) for name in PoseChoice.__dataclass_fields__ if name != "skewed"}
+    return BagPlan(**common, **fields)
 
 
 def _listing(topics: list[str] | dict[str, str]) -> str:
@@ -155,7 +177,9 @@ def _skew(offset: float | None, reference: float) -> float:
     return reference - offset
 
 
-def _pose_choice(survey: BagSurvey, options: PlanOptions, frames: tuple[str, ...], reference: float) -> dict:
+def _pose_choice(
+    survey: BagSurvey, options: PlanOptions, frames: tuple[str, ...], reference: float
+) -> PoseChoice:
     tree = survey.structure()
     if options.pose_topic is not None:
         return _topic_choice(survey, tree, options, frames, reference, _pose_topic(survey, options))
@@ -164,29 +188,25 @@ def _pose_choice(survey: BagSurvey, options: PlanOptions, frames: tuple[str, ...
         [options.fixed_frame] if options.fixed_frame else [options.preferred_fixed_frame, "odom", *roots]
     )
     notes: list[str] = []
-    fallback: dict | None = None
+    fallback: PoseChoice | None = None
     for fixed in dict.fromkeys(candidates):
         chains = _tf_chains(tree, fixed, frames, options.base_frame)
         if chains is not None:
             choice = _tf_choice(survey, fixed, chains, frames, options, reference)
-            skewed = choice.pop("skewed")
-            if not skewed or options.fixed_frame:
-                return _with_notes(choice, notes)
+            if not choice.skewed or options.fixed_frame:
+                return choice.noted(*notes)
+            them = "them" if len(choice.skewed) > 1 else "it"
             notes.append(
-                f"{_skew_text(skewed)}: not mapping in {fixed} "
-                f"(--fixed-frame {fixed} shifts {'them' if len(skewed) > 1 else 'it'} onto the scans' clock)"
+                f"{_skew_text(choice.skewed)}: not mapping in {fixed} "
+                f"(--fixed-frame {fixed} shifts {them} onto the scans' clock)"
             )
             fallback = fallback or choice
         pose = _pose_topic_in(survey, fixed)
         if pose is not None:
-            return _with_notes(_topic_choice(survey, tree, options, frames, reference, pose), notes)
+            return _topic_choice(survey, tree, options, frames, reference, pose).noted(*notes)
     if fallback is not None:
-        return _with_notes(fallback, [*notes, "nothing else places the scans: shifted onto the scans' clock"])
+        return fallback.noted(*notes, "nothing else places the scans: shifted onto the scans' clock")
     raise ReplayError(_no_pose_source(survey, candidates, frames))
-
-
-def _with_notes(choice: dict, notes: list[str]) -> dict:
-    return {**choice, "notes": (*notes, *choice.get("notes", ()))}
 
 
 def _skew_text(skewed: dict[str, tuple[str, float]]) -> str:
@@ -219,7 +239,7 @@ def _tf_choice(
     frames: tuple[str, ...],
     options: PlanOptions,
     reference: float,
-) -> dict:
+) -> PoseChoice:
     timeless = survey.timeless()
     constant = {sample.child for sample in timeless}
     used = {child for chain in chains.values() for child in _children(survey, chain)}
@@ -234,28 +254,27 @@ def _tf_choice(
     via_base = "" in chains
     chain = chains.get("", chains[frames[0]] if frames else [])
     source = "tf: " + " -> ".join(chain) + (" + laser_x/y/yaw" if via_base else "")
-    return {
-        "pose_topic": None,
-        "pose_type": None,
-        "fixed_frame": fixed,
-        "base_frame": options.base_frame if via_base else None,
-        "pose_source": source,
-        "timeless": tuple(timeless),
-        "transforms": _transforms(survey, dynamic, shifts),
-        "clock_shifts_ns": shifts,
-        "notes": (f"{_skew_text(skewed)}: shifted onto the scans' clock",)
-        if skewed and options.fixed_frame
-        else (),
-        "skewed": skewed,
-    }
+    shifted = skewed and options.fixed_frame
+    return PoseChoice(
+        pose_topic=None,
+        pose_type=None,
+        fixed_frame=fixed,
+        base_frame=options.base_frame if via_base else None,
+        pose_source=source,
+        timeless=tuple(timeless),
+        transforms=_transforms(survey, dynamic, shifts),
+        clock_shifts_ns=shifts,
+        notes=(f"{_skew_text(skewed)}: shifted onto the scans' clock",) if shifted else (),
+        skewed=skewed,
+    )
 
 
 def _transforms(
-    survey: BagSurvey, children: set[str], shifts: dict[str, float]
+    survey: BagSurvey, children: set[str], shifts_ns: dict[str, int]
 ) -> tuple[tuple[int, TransformSample], ...]:
     """The samples of the edges of ``children``, shifted, in log-time order."""
     merged = [
-        item for child in sorted(children) for item in survey.edges[child].samples(shifts.get(child, 0.0))
+        item for child in sorted(children) for item in survey.edges[child].samples(shifts_ns.get(child, 0))
     ]
     merged.sort(key=lambda item: item[0])
     return tuple(merged)
@@ -298,7 +317,7 @@ def _topic_choice(
     frames: tuple[str, ...],
     reference: float,
     pose: StreamSurvey,
-) -> dict:
+) -> PoseChoice:
     fixed = options.fixed_frame or (pose.frames[0] if pose.frames else options.preferred_fixed_frame)
     if options.fixed_frame and pose.frames and pose.frames != (fixed,):
         raise ReplayError(f"{survey.path}: {pose.topic} is in {', '.join(pose.frames)}, not {fixed}")
@@ -318,17 +337,17 @@ def _topic_choice(
     shift = _skew(pose.offset, reference)
     notes = (f"{pose.topic} is stamped {abs(shift):.2f} s {'behind' if shift > 0 else 'ahead of'} the scans "
              "(another clock): shifted onto the scans' clock",) if shift else ()  # fmt: skip
-    return {
-        "pose_topic": pose.topic,
-        "pose_type": pose.msgtype,
-        "fixed_frame": fixed,
-        "base_frame": base if mounted else None,
-        "pose_source": f"topic: {pose.topic} ({pose.msgtype}) + {mount}",
-        "timeless": tuple(timeless),
-        "transforms": _transforms(survey, moving, {}),
-        "clock_shifts_ns": {pose.topic: round(shift * NS)} if shift else {},
-        "notes": notes,
-    }
+    return PoseChoice(
+        pose_topic=pose.topic,
+        pose_type=pose.msgtype,
+        fixed_frame=fixed,
+        base_frame=base if mounted else None,
+        pose_source=f"topic: {pose.topic} ({pose.msgtype}) + {mount}",
+        timeless=tuple(timeless),
+        transforms=_transforms(survey, moving, {}),
+        clock_shifts_ns={pose.topic: round(shift * NS)} if shift else {},
+        notes=notes,
+    )
 
 
 def _no_pose_source(survey: BagSurvey, candidates: list[str], frames: tuple[str, ...]) -> str:
