@@ -30,6 +30,9 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- mrf_replay's jobs and scheduler options map bags on Dask distributed (cluster.py);
+       neither dask nor distributed has a rosdep key in ros/rosdistro (not even a -pip one):
+       pip install dask distributed (versions: constraints.txt). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

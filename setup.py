@@ -28,7 +28,10 @@ setup(
         *share_tree("launch"),
         *share_tree("bags"),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap"],
+    install_requires=[
+        *("setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap"),
+        *("dask", "distributed"),  # mrf_replay --jobs / --scheduler (cluster.py)
+    ],
     zip_safe=True,
     maintainer="mrf_occupancy_ros maintainers",
     maintainer_email="maintainers@mrf-occupancy-ros.invalid",

@@ -8,7 +8,8 @@ clock get their stamps shifted as planned. Every bag gets its own synchroniser, 
 of one recording never pair with scans of another. Without clamping, every bag is mapped
 into a mapper of its own and the maps are summed (L = sum L_k and F = sum F_k, since both
 the log-odds update and the filter are additive), in bag order, so mapping bags in
-parallel processes gives bit-for-bit the same result as mapping them one after another.
+parallel on Dask workers (cluster.py: ``jobs`` > 1 on a local cluster, or a running
+``scheduler``) gives bit-for-bit the same result as mapping them one after another.
 With clamping the sum is not additive and the bags are mapped in order into one mapper.
 maps.mcap is written by map_timeline.MapTimeline.
 """
@@ -16,11 +17,8 @@ maps.mcap is written by map_timeline.MapTimeline.
 from __future__ import annotations
 
 import copy
-import multiprocessing
-import signal
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,7 +217,7 @@ def map_bag(
 
 
 def _map_bag_alone(plan: BagPlan, values: dict[str, Value], track: bool, holdout_every: int) -> BagRun:
-    """map_bag into a fresh mapper (the work of one parallel job)."""
+    """map_bag into a fresh mapper (the work of one Dask task, cluster.map_bag_layers)."""
     mapper = TrackedMapper(mapper_config(values), track, holdout_every)
     return map_bag(plan, bag_pipeline(plan, mapper, values))
 
@@ -254,19 +252,23 @@ def map_bags(
     progress: Callable[[int], None] | None = None,
     timeline_period: float | None = None,
     holdout_every: int = 0,
+    scheduler: str | None = None,
 ) -> MappingResult:
     """Map every bag into one map (see the module docstring for how bags combine) and,
     with ``timeline_path``, write maps.mcap there (the final maps, and the published ones
     every ``timeline_period`` s of bag time if given); ``progress`` is called with the
     number of scans read so far; ``holdout_every`` k > 0 keeps every k-th scan of each
-    bag out of the map (MappingResult.held_out)."""
+    bag out of the map (MappingResult.held_out). ``jobs`` > 1 maps the bags on a local
+    Dask cluster of that many worker processes, ``scheduler`` (an address such as
+    tcp://10.0.0.5:8786) on a running Dask cluster; raises cluster.ClusterError when
+    the cluster cannot be reached or a worker fails."""
     config = mapper_config(values)
     with ExitStack() as stack:
         timeline = None
         if timeline_path is not None:
             writer = stack.enter_context(mcap_file(timeline_path))
             timeline = MapTimeline(writer, timeline_period, plans[0].fixed_frame)
-        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every)
+        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every, scheduler)
         closing = time.perf_counter()
     if timeline is not None:
         result.timeline_seconds = timeline.seconds + time.perf_counter() - closing
@@ -281,6 +283,7 @@ def _map_bags(
     timeline: MapTimeline | None,
     progress: Callable[[int], None] | None,
     holdout_every: int,
+    scheduler: str | None = None,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
     started = time.perf_counter()
@@ -288,29 +291,25 @@ def _map_bags(
     frames = sorted({plan.fixed_frame for plan in plans})
     if len(frames) > 1:
         notes.append(f"the bags are mapped in different fixed frames ({', '.join(frames)}), summed as one")
-    if config.clamp and jobs > 1 and len(plans) > 1:
+    wanted = scheduler is not None or (jobs > 1 and len(plans) > 1)
+    if config.clamp and wanted and len(plans) > 1:
         notes.append("clamping is on, so the maps of the bags do not add up: mapped in order in one process")
-    parallel = jobs > 1 and len(plans) > 1 and not config.clamp
+    parallel = wanted and not (config.clamp and len(plans) > 1)
     runs: list[BagRun] = []
     if parallel:
-        with ProcessPoolExecutor(
-            max_workers=min(jobs, len(plans)),
-            mp_context=_spawn(),
-            initializer=signal.signal,  # Ctrl-C stops the parent; workers just end with it
-            initargs=(signal.SIGINT, signal.SIG_IGN),
-        ) as pool:
-            futures = [pool.submit(_map_bag_alone, plan, values, track, holdout_every) for plan in plans]
-            for future in futures:
-                runs.append(future.result())
-                if progress is not None:
-                    progress(sum(run.stats.scans_received for run in runs))
+        from .cluster import map_on_cluster  # imports dask: only here, never for --jobs 1
+
+        workers = min(jobs, len(plans))
+        runs, where = map_on_cluster(
+            plans, values, config, track, holdout_every, workers, scheduler, progress
+        )  # fmt: skip
         combined = runs[0].mapper
         for run in runs[1:]:
             add_maps(combined, run.mapper)
-        combine = f"sum of {len(plans)} per-bag maps, mapped by {min(jobs, len(plans))} parallel processes"
+        combine = f"sum of {len(plans)} per-bag maps, mapped in parallel by {where}"
         if timeline is not None:
             if timeline.period_ns is not None:
-                notes.append("--jobs: maps.mcap holds the final maps only")
+                notes.append("mapped in parallel: maps.mcap holds the final maps only")
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
             timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
@@ -355,8 +354,3 @@ def _newest(runs: list[BagRun]) -> int | None:
     stamps = [run.stats.newest_integrated_stamp_ns for run in runs]
     stamps = [stamp for stamp in stamps if stamp is not None]
     return max(stamps) if stamps else None
-
-
-def _spawn() -> Any:
-    """Worker processes start fresh (no forked state of the caller, e.g. DDS threads)."""
-    return multiprocessing.get_context("spawn")

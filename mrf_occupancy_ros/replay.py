@@ -1,16 +1,18 @@
 """``mrf_replay``: map recorded bags with the node's own code, and write the maps.
 
     mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T ...] [--pose-topic T]
-               [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]] [--jobs N]
-               [--live [--rate R] [--namespace NS]]
+               [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]]
+               [--jobs N | --scheduler ADDRESS] [--live [--rate R] [--namespace NS]]
 
 BAG is a rosbag2 directory, an .mcap or .db3 file, a ROS 1 .bag file or a folder of them.
 What to map is detected (bag_plan) unless given, and said in one line per bag. With no
 BAG, the bundled corridor bag (the paper's experiment) is replayed with its parameters.
 Offline (the default), scans and poses go through pipeline.ScanPipeline with bag time as
 the clock; with ``--live`` the installed ``mrf_mapper`` node maps them over DDS instead
-(live_replay). Outputs go to DIR (default ./mrf_output): see replay_outputs. Errors are
-one line on stderr and exit code 2.
+(live_replay). ``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
+``--scheduler ADDRESS`` on a running Dask cluster (cluster.py); the merged map is the
+serial one bit for bit. Outputs go to DIR (default ./mrf_output): see replay_outputs.
+Errors are one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -121,7 +123,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--timeline", nargs="?", type=float, const=0.0, metavar="PERIOD",
         help="also write the maps published every PERIOD s of bag time into maps.mcap (publish_period)",
     )  # fmt: skip
-    parser.add_argument("--jobs", type=int, default=1, help="map bags in N parallel processes (no clamping)")
+    parser.add_argument(
+        "--jobs", type=int, default=1,
+        help="map bags in parallel on a local Dask cluster of N worker processes (no clamping)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="map bags on the running Dask cluster at ADDRESS (tcp://host:8786); its workers need "
+        "this package and must open the bags at the paths given",
+    )  # fmt: skip
     parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
     parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
     parser.add_argument(
@@ -131,6 +141,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be >= 1")
+    if args.scheduler is not None and args.jobs != 1:
+        parser.error("--jobs goes without --scheduler (the cluster's workers map the bags)")
+    if args.scheduler is not None and args.live:
+        parser.error("--scheduler goes without --live")
     if not args.rate > 0.0:
         parser.error("--rate must be > 0")
     if args.namespace and not args.live:
@@ -172,7 +186,7 @@ def timeline_period(args: argparse.Namespace, values: dict[str, Value]) -> float
     return args.timeline or float(values["publish_period"])
 
 
-def offline_summary(result: MappingResult, jobs: int) -> dict[str, Any]:
+def offline_summary(result: MappingResult, jobs: int, scheduler: str | None = None) -> dict[str, Any]:
     runs = result.runs
     scans = sum(r.stats.scans_received for r in runs)
     first = runs[0].plan
@@ -192,6 +206,7 @@ def offline_summary(result: MappingResult, jobs: int) -> dict[str, Any]:
         "mapping_seconds": round(result.seconds, 4),
         "scans_per_second": round(scans / result.seconds, 1) if result.seconds > 0 else None,
         "jobs": jobs,
+        "scheduler": scheduler,
         "combine": result.combine,
         "timeline_messages": result.timeline_messages,
         "notes": [note for run in runs for note in run.plan.notes] + result.notes,
@@ -263,7 +278,8 @@ def run(args: argparse.Namespace) -> int:
         show = sys.stderr.isatty() and not args.no_progress
         progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
         period = timeline_period(args, values)
-        result = map_bags(plans, values, args.jobs, out / "maps.mcap", progress, period)
+        timeline = out / "maps.mcap"
+        result = map_bags(plans, values, args.jobs, timeline, progress, period, scheduler=args.scheduler)
         progress.close()
         for note in result.notes:
             print(f"mrf_replay: note: {note}", file=sys.stderr)
@@ -272,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
             mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
             mapper.raw, mapper.filtered,
         )  # fmt: skip
-        summary, truth, views = offline_summary(result, args.jobs), result.truth, result.views
+        summary, truth, views = offline_summary(result, args.jobs, args.scheduler), result.truth, result.views
         writing = result.timeline_seconds
     summary["planning_seconds"] = round(planning, 4)
     if summary["scans_integrated"] == 0:

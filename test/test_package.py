@@ -28,7 +28,9 @@ DOMAIN_ID = "97"
 ROSDEP_KEYS = {
     "ament_index_python": "ament_index_python",
     "builtin_interfaces": "builtin_interfaces",
+    "dask": None,  # no rosdep key in ros/rosdistro (nor a -pip one): named in a package.xml comment
     "diagnostic_msgs": "diagnostic_msgs",
+    "distributed": None,  # likewise (Dask distributed)
     "geometry_msgs": "geometry_msgs",
     "hypothesis": "python3-hypothesis",
     "launch": "launch",
