@@ -55,7 +55,7 @@ filtering: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.filter_study
 
 bench: $(STAMP)
-	$(BIN)/mrf_bench --out docs/performance
+	$(BIN)/mrf_bench --out docs/performance --scale-out 8
 
 # The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.
 soak: $(STAMP)

@@ -1,14 +1,17 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
+              [--scale-out BAGS]
 
 Measures (medians over repeated runs; see bench_core and bench_live): 1. scans/s of the
 core's per-scan update with and without the filter, Hokuyo-class scans in a simulated
 building, no-return clearing off and on; 2. per-scan time in a 40 m and a 400 m map;
 3. building both OccupancyGrid messages of a 4000 x 4000 map; 4. the node fed 40 Hz scans
 over DDS (``--live-seconds 0`` skips it); 5. bytes per map cell; 6. replays of the CARMEN
-logs in ``--datasets`` (when present). ``--numpy`` uses the numpy reference path instead
-of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
+logs in ``--datasets`` (when present); 7. with ``--scale-out BAGS`` (`make bench`: 8),
+mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 and 2 worker
+processes, and the speed-up (bench_cluster). ``--numpy`` uses the numpy reference path
+instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import bench_core, compiled
+from . import bench_cluster, bench_core, compiled
 from .bench_live import LiveError, live
 from .bench_plot import write_plot
 from .bench_scans import hokuyo_scans
@@ -96,6 +99,9 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
             results["live"] = live(workload.scans, args.live_seconds)
         except LiveError as error:
             results["live"] = {"error": str(error)}
+    if args.scale_out:
+        log(f"7. scale-out: {args.scale_out} office bags in-process and on 1 and 2 Dask workers ...")
+        results["scale_out"] = bench_cluster.scale_out(args.scale_out, log=log)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
 
@@ -160,6 +166,8 @@ def table(results: dict[str, Any]) -> str:
                 "",
             )
         )
+    if "scale_out" in results:
+        rows += bench_cluster.table_rows(results["scale_out"])
     lines = [f"| {' | '.join(row)} |" for row in rows]
     lines.insert(1, "|---|---|---|")
     return "\n".join(lines) + "\n"
@@ -173,9 +181,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--live-seconds", type=float, default=60.0, help="0 skips the live item")
     parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs, */*.log.gz")
     parser.add_argument("--numpy", action="store_true", help="the numpy reference path, not numba")
+    parser.add_argument(
+        "--scale-out", type=int, default=0, metavar="BAGS",
+        help="7. map BAGS office bags in-process and on 1 and 2 Dask workers (0: skip; make bench: 8)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
-    if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0:
-        print("mrf_bench: --scans and --repeats must be >= 1, --live-seconds >= 0", file=sys.stderr)
+    bad_scale_out = args.scale_out < 0 or args.scale_out == 1
+    if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0 or bad_scale_out:
+        print(
+            "mrf_bench: --scans and --repeats must be >= 1, --live-seconds >= 0, --scale-out 0 or >= 2",
+            file=sys.stderr,
+        )
         sys.exit(2)
     # SIGTERM exits through the finally blocks, so the live item's node is stopped too.
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))

@@ -9,7 +9,8 @@ Both clusters are started and their workers warmed up (the package imported, the
 kernels loaded) before anything is timed, and the three ways take turns in every round, so
 drifts of a shared machine hit them alike; each figure is the median wall time of
 ``map_bags`` over the rounds (client connection, transfers, rebuilding and summing the maps
-included). The end-to-end time of ``--jobs 2`` (starting and stopping the embedded cluster
+included); the best round of each is kept too, since on a shared machine a round can lose
+a core to someone else's job. The end-to-end time of ``--jobs 2`` (starting and stopping the embedded cluster
 included) is measured once. The merged maps are checked equal to the in-process one.
 """
 
@@ -20,6 +21,7 @@ import json
 import os
 import shutil
 import statistics
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -92,6 +94,7 @@ def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = prin
         map_bags(plans, values, jobs=2)
         embedded = time.perf_counter() - started
     seconds = {name: statistics.median(runs) for name, runs in times.items()}
+    best = {name: min(runs) for name, runs in times.items()}
     scans = sum(plan.scan_count for plan in plans)
     return {
         "bags": bags,
@@ -102,6 +105,8 @@ def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = prin
         "all_seconds": {name: [round(value, 3) for value in runs] for name, runs in times.items()},
         "scans_per_s": {name: round(scans / value, 1) for name, value in seconds.items()},
         "speed_up_2_over_1_worker": round(seconds["workers_1"] / seconds["workers_2"], 3),
+        "best_seconds": {name: round(value, 3) for name, value in best.items()},
+        "speed_up_2_over_1_worker_best": round(best["workers_1"] / best["workers_2"], 3),
         "speed_up_2_workers_over_in_process": round(seconds["in_process"] / seconds["workers_2"], 3),
         "jobs_2_end_to_end_s": round(embedded, 3),
         "load_average_before": load_before,
@@ -123,8 +128,9 @@ def table_rows(result: dict[str, Any]) -> list[tuple[str, str, str]]:
             "",
         ),
         (
-            "7. speed-up, 2 Dask workers over 1",
-            f"{result['speed_up_2_over_1_worker']:.2f} (load {result['load_average_before'][0]:.1f})",
+            "7. speed-up, 2 Dask workers over 1: medians (best rounds)",
+            f"{result['speed_up_2_over_1_worker']:.2f} ({result['speed_up_2_over_1_worker_best']:.2f}), "
+            f"load {result['load_average_before'][0]:.1f}",
             ">= 1.7",
         ),
         ("7. --jobs 2 end to end (cluster start included), s", f"{result['jobs_2_end_to_end_s']:.2f}", ""),
@@ -138,7 +144,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.bags < 2 or args.repeats < 1:
         parser.error("--bags must be >= 2 and --repeats >= 1")
-    print(json.dumps(scale_out(args.bags, args.repeats), indent=2))
+    result = scale_out(args.bags, args.repeats, log=lambda message: print(message, file=sys.stderr))
+    print(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

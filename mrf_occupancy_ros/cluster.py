@@ -14,8 +14,8 @@ chosen by the system), its dashboard is off, and its workers are fresh spawned p
 worker needs this package installed and must open the bags at the paths the client
 names (a shared filesystem): see docs/performance.md.
 
-Only bag_mapping's parallel branch imports this module, and only this module imports
-dask, so ``--jobs 1`` (in-process) never loads it.
+Only bag_mapping's parallel branch (and the benchmark, bench_cluster) imports this module,
+and nothing else of the package imports dask, so ``--jobs 1`` (in-process) never loads it.
 """
 
 from __future__ import annotations
@@ -217,7 +217,7 @@ def map_on_cluster(
         else:
             client = stack.enter_context(connect(scheduler))
             count = len(client.scheduler_info(n_workers=-1)["workers"])
-            where = f"the Dask cluster at {scheduler} ({count} workers)"
+            where = f"the Dask cluster at {scheduler} ({count} worker{'' if count == 1 else 's'})"
         futures = [
             client.submit(map_bag_layers, plan, values, track, holdout_every, pure=False) for plan in plans
         ]
