@@ -37,7 +37,8 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <!-- The tests also read .mcap files with the mcap library (and its zstandard); neither
-       has a rosdep key in ros/rosdistro: pip install mcap. -->
+       has a rosdep key in ros/rosdistro: pip install mcap. mrf_bench compares with OctoMap
+       through octomap-python when it is installed (no rosdep key either; make bench installs it). -->
 
   <export>
     <build_type>ament_python</build_type>

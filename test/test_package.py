@@ -40,6 +40,7 @@ ROSDEP_KEYS = {
     "nav_msgs": "nav_msgs",
     "numba": "python3-numba",
     "numpy": "python3-numpy",
+    "octomap": None,  # octomap-python, the benchmark's peer only: named in a package.xml comment
     "pytest": "python3-pytest",
     "rcl_interfaces": "rcl_interfaces",
     "rclpy": "rclpy",

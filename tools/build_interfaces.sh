@@ -52,8 +52,9 @@ for source in "$INTERFACES"/*/; do
     tail -n 40 "$build/build.log" >&2
     fail "building $name failed (whole log: $build/build.log)"
   fi
-  kinds=$(cd "$source" && ls -d msg srv action 2>/dev/null | tr '\n' ' ')  # what it defines
-  for kind in $kinds; do
-    "$PY" -c "import $name.$kind" || fail "$name was built but $name.$kind does not import"
+  for kind in msg srv action; do  # what the package defines must import
+    if [ -d "$source/$kind" ]; then
+      "$PY" -c "import $name.$kind" || fail "$name was built but $name.$kind does not import"
+    fi
   done
 done
