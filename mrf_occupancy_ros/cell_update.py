@@ -14,7 +14,9 @@ For the cells c of a ScanCells with update D (grid layers as in mapper.LAYERS):
    within filter_modes.value_radius (max(r, 1)) of the scan's cells.
 
 Two engines do exactly the same float operations in the same order per cell, so their
-maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells.
+maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells,
+which implements the ``linear`` and ``gated`` modes (COMPILED_FILTER_MODES); a rule of
+another mode (``edge``) always takes the numpy path.
 The grid must already hold the scan's box dilated by the kernel radius.
 """
 
@@ -31,6 +33,9 @@ from .filter_modes import GateThresholds, gate_thresholds, published_at, value_r
 from .grid import CellBox
 from .sensor_model import ScanCells
 
+COMPILED_FILTER_MODES = getattr(compiled, "FILTER_MODES", ("linear", "gated"))
+"""The filter modes compiled.apply_cells implements (its own FILTER_MODES once it declares
+them); a rule of any other mode is applied by the numpy reference, whatever the engine."""
 FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
 """The layers compiled.apply_cells updates, in its argument order."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
@@ -64,7 +69,7 @@ class UpdateRule:
         names = ("raw", "filtered", "observed")
         return published_at(
             self.filter_mode, cells, *(_flat(layers[name]) for name in names), width,
-            self.gate,
+            self.gate, self.kernel,
         )  # fmt: skip
 
     def values(self, log_odds_values: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
@@ -97,8 +102,9 @@ def apply_cells(
     rule: UpdateRule,
     use_compiled: bool = compiled.AVAILABLE,
 ) -> None:
-    """Apply one scan's cells to the layers (see the module docstring)."""
-    if not use_compiled:
+    """Apply one scan's cells to the layers (see the module docstring); the compiled engine
+    only for the filter modes it implements (COMPILED_FILTER_MODES)."""
+    if not use_compiled or rule.filter_mode not in COMPILED_FILTER_MODES:
         apply_cells_numpy(layers, grid_box, cells, rule)
         return
     box, kernel = cells.box, rule.kernel

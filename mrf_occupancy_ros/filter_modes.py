@@ -26,9 +26,18 @@
   where F already says occupied it is kept as it is, and elsewhere the probability is the
   least that a planner reads as occupied (docs/filtering.md).
 
+- ``edge``: the paper's filter with the MRF's cliques cut where a structure meets free space
+  (a line process fixed by the gate; filter_edge): structure cells S (K, and unobserved
+  cells between two raw-occupied cells on a line) get max(F, t+) as in ``gated``; every
+  other cell the kernel's normalised average over itself (if observed) and its observed
+  neighbours that the raw map does not call occupied. So walls do not bleed into the free
+  space beside them, free space is smoothed only with free space, and an unobserved cell
+  has no data term (it is not taken for a cell observed at p = 0.5).
+
 G is a function of the accumulated layers alone (no extra layer, no history), so a batch
 recomputation equals the online result, and G_i depends on cells within 1 of i: after a
-scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``).
+scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``; the
+edge mode's average reaches r, its gate and line test 1).
 ``published_log_odds`` computes G over whole arrays (the batch reference), and
 ``published_at`` at listed cells of the grid's flat layers (the per-scan numpy path;
 compiled.apply_cells does the same float32 comparisons).
@@ -42,7 +51,7 @@ import numpy as np
 
 from .conversions import log_odds
 
-FILTER_MODES = ("linear", "gated")
+FILTER_MODES = ("linear", "gated", "edge")
 CONFIDENCE_MARGIN = 1e-3
 """Relative margin m beyond l_occ that a confident (or seen-free) cell's log-odds must pass."""
 NEIGHBOUR_OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
@@ -67,7 +76,7 @@ def validate_filter_mode(mode: str) -> None:
 
 def value_radius(mode: str, kernel_radius: int) -> int:
     """Cells farther than this from a scan's cells keep their published value."""
-    return max(kernel_radius, 1) if mode == "gated" else kernel_radius
+    return kernel_radius if mode == "linear" else max(kernel_radius, 1)
 
 
 def gate_thresholds(occupied_thresh: float, l_occ: float, clamp_min: float | None = None) -> GateThresholds:
@@ -90,14 +99,28 @@ def published_log_odds(
     observed: np.ndarray,
     gate: GateThresholds,
     line_test: bool = True,
+    kernel: np.ndarray | None = None,
 ) -> np.ndarray:
     """G over whole (rows, cols) layers; cells beyond the arrays count as unobserved.
 
     ``line_test`` False keeps every weak hit with an occupied neighbour (the rule before the
-    line test, which filter_study still measures)."""
+    line test, which filter_study still measures); ``kernel``: v_n of the edge mode's
+    average (default: the paper's 3 x 3)."""
     validate_filter_mode(mode)
     if mode == "linear":
         return filtered.copy()
+    if mode == "edge":
+        from .filter_edge import edge_log_odds  # imported here: filter_edge builds on this module
+
+        return edge_log_odds(raw, filtered, observed, gate, kernel, line_test)
+    kept = kept_mask(raw, observed, gate, line_test)
+    return np.where(kept, np.maximum(filtered, gate.kept_floor), filtered)
+
+
+def kept_mask(
+    raw: np.ndarray, observed: np.ndarray, gate: GateThresholds, line_test: bool = True
+) -> np.ndarray:
+    """K over whole layers: the raw-occupied cells the gate keeps (see the module docstring)."""
     occupied = observed & (raw > gate.occupied_above)
     confident = occupied & (raw > gate.confident_above)
     rows, cols = raw.shape
@@ -122,8 +145,7 @@ def published_log_odds(
         for dy, dx in LINE_OFFSETS:
             continues_a_line |= at("not_seen_free", dy, dx) & at("not_seen_free", -dy, -dx)
         touches_occupied &= continues_a_line
-    kept = occupied & (confident | touches_confident | touches_occupied)
-    return np.where(kept, np.maximum(filtered, gate.kept_floor), filtered)
+    return occupied & (confident | touches_confident | touches_occupied)
 
 
 def published_at(
@@ -134,6 +156,7 @@ def published_at(
     observed: np.ndarray,
     width: int,
     gate: GateThresholds,
+    kernel: np.ndarray | None = None,
 ) -> np.ndarray:
     """G at flat indices ``cells`` of flat (row-major, ``width`` cells a row) layers.
 
@@ -143,11 +166,22 @@ def published_at(
     value = filtered[cells]
     if mode == "linear":
         return value
-    centre = raw[cells]
-    occupied = np.flatnonzero(observed[cells] & (centre > gate.occupied_above))
-    candidates = cells[occupied]
+    if mode == "edge":
+        from .filter_edge import edge_at  # imported here: filter_edge builds on this module
 
-    kept = centre[occupied] > gate.confident_above
+        return edge_at(cells, raw, filtered, observed, width, gate, kernel)
+    occupied = np.flatnonzero(observed[cells] & (raw[cells] > gate.occupied_above))
+    chosen = occupied[kept_at(cells[occupied], raw, observed, width, gate)]
+    value[chosen] = np.maximum(value[chosen], gate.kept_floor)
+    return value
+
+
+def kept_at(
+    candidates: np.ndarray, raw: np.ndarray, observed: np.ndarray, width: int, gate: GateThresholds
+) -> np.ndarray:
+    """Whether each of ``candidates`` (flat indices of observed raw-occupied cells, at least
+    1 cell inside the grid) is in K."""
+    kept = raw[candidates] > gate.confident_above
     supported = np.zeros_like(kept)
     not_seen_free = {}  # by offset: each candidate's neighbour there is not seen free
     for dy, dx in NEIGHBOUR_OFFSETS:
@@ -160,6 +194,4 @@ def published_at(
     continues_a_line = np.zeros_like(kept)
     for dy, dx in LINE_OFFSETS:
         continues_a_line |= not_seen_free[dy, dx] & not_seen_free[-dy, -dx]
-    chosen = occupied[kept | (supported & continues_a_line)]
-    value[chosen] = np.maximum(value[chosen], gate.kept_floor)
-    return value
+    return kept | (supported & continues_a_line)

@@ -7,8 +7,9 @@ beam, along the exact traversal the mapper itself uses (raycast.traverse):
 - hit rate: share of end cells the map calls occupied; with slack: of end cells that are,
   or have an 8-neighbour that is, called occupied;
 - blocked rate: share of the cells each beam crosses, each once per beam, from the laser's
-  cell up to two cells before its end cell, that the map calls occupied (a beam went
-  through them: calling them occupied would stop a planner where the laser passed);
+  cell to the third cell before its end cell (the ``END_TOLERANCE`` = 2 cells just before
+  the end are left out: range noise), that the map calls occupied (a beam went through
+  them: calling them occupied would stop a planner where the laser passed);
 - unknown rate: share of those crossed cells the map calls unknown;
 - log-loss and Brier score of those observations (end cell occupied, crossed cells free)
   under the map's probabilities: value / 100 of a scale-mode map, 0.5 for unknown cells,
@@ -30,6 +31,8 @@ from .scan import LaserScan, Pose2D
 
 HOLDOUT_EVERY = 10
 CLIP = 0.005
+END_TOLERANCE = 2
+"""Cells just before a beam's end cell that are not asked (neither crossed nor hit)."""
 SLACK_OFFSETS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
 
 
@@ -44,7 +47,7 @@ class HeldOutScan:
 @dataclass(frozen=True)
 class Beams:
     """The held-out beams as cells of the global lattice: each beam's end cell, and the
-    cells it crosses before it (up to two cells before the end), by beam."""
+    cells it crosses before it (up to END_TOLERANCE + 1 cells before the end), by beam."""
 
     end_cells: np.ndarray  # (n, 2) int64: x, y
     crossed_cells: np.ndarray  # (m, 2) int64
@@ -85,7 +88,7 @@ def held_out_beams(scans: list[HeldOutScan], resolution: float, max_range: float
         lengths = np.diff(cells.offsets)
         ray = np.repeat(np.arange(lengths.size), lengths)
         position = np.arange(cells.x.size) - cells.offsets[ray]
-        before_end = position <= lengths[ray] - 3  # up to two cells before the end cell
+        before_end = position < lengths[ray] - 1 - END_TOLERANCE
         ends.append(np.stack([cells.x[cells.last], cells.y[cells.last]], axis=1))
         crossed.append(np.stack([cells.x[before_end], cells.y[before_end]], axis=1))
         owner.append(ray[before_end] + beam_count)

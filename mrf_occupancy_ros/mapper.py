@@ -9,9 +9,11 @@ kernel) are applied to the scan's box by FFT instead.
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
 refreshed only where a scan changed them, so publishing is a copy. The filtered values
-show the filter mode's log-odds (filter_modes): F (``linear``) or the ``gated`` map, which
-keeps confident raw obstacles and structures that F would erode; they are refreshed within
-``margin`` (max(r, 1) when gated) of the cells a scan observed.
+show the filter mode's log-odds (filter_modes): F (``linear``), the ``gated`` map, which
+keeps confident raw obstacles and structures that F would erode, or the ``edge`` map (the
+filter with its cliques cut at structures' edges); they are refreshed within ``margin``
+(max(r, 1) unless linear) of the cells a scan observed. The compiled engine is used for the
+modes it implements (cell_update.COMPILED_FILTER_MODES), the numpy reference otherwise.
 """
 
 from __future__ import annotations
@@ -306,10 +308,10 @@ class OnlineMapper:
 
     def published_log_odds(self, box: CellBox | None = None) -> np.ndarray:
         """The log-odds behind ``filtered_values`` over ``box`` (default: the whole map):
-        F in the linear filter mode, the gated map in the gated one (filter_modes)."""
+        F in the linear filter mode, else that mode's map (filter_modes)."""
         grid = self.grid.box
         box = grid if box is None else box
-        wide = box.dilated(1)  # the gate looks at the 8 neighbours; beyond the grid is unobserved
+        wide = box.dilated(self.margin)  # what G depends on (value_radius); beyond the grid: unobserved
         outer = CellBox(
             max(wide.x0, grid.x0), max(wide.y0, grid.y0), min(wide.x1, grid.x1), min(wide.y1, grid.y1)
         )
@@ -320,6 +322,7 @@ class OnlineMapper:
             self.filtered[rows, cols],
             self.observed[rows, cols],
             self.config.gate,
+            kernel=self.kernel,
         )
         return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
 

@@ -101,7 +101,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("kernel_size", 3, "n_v of the paper kernel (odd).", low=3, high=31, odd=True),
     ParamSpec("sigma2", 0.25, "sigma^2 of the MRF likelihood (larger = smoother).", low=1e-4, high=100.0),
     ParamSpec("exact_eps", 1e-3, "Mass the exact kernel may drop at its window edge.", low=1e-8, high=0.5),
-    ParamSpec("filter_mode", "linear", "map: linear (paper) or gated (keeps walls).", choices=FILTER_MODES),
+    ParamSpec(
+        "filter_mode", "linear", "map: linear (paper), gated (keeps walls) or edge.", choices=FILTER_MODES
+    ),
     # Output.
     ParamSpec("output_mode", "trinary", "OccupancyGrid values: trinary or scale.", choices=OUTPUT_MODES),
     ParamSpec("occupied_thresh", 0.65, "Probability above which a cell is occupied.", low=0.001, high=0.999),

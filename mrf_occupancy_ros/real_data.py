@@ -8,10 +8,15 @@ cells the map calls occupied; crisper walls mean fewer occupied cells.
 The real robot bags (ROS 1, poses in TF) are mapped as ``mrf_replay BAG --params FILE``
 maps them, with what it detects; their table says what was detected and integrated.
 
+Every log and bag is also mapped with every 10th scan held out, and the raw map and each
+filter mode's map asked about the held-out beams (heldout_maps): what a planner needs, the
+map predicting what the laser sees next, rather than the scans that built it.
+
     python -m mrf_occupancy_ros.real_data [DATASETS] [--bags DIR] [--params FILE] [--out DIR]
 
-writes ``real_data.json``, ``real_data.md`` (the table), ``real_bags.md`` and one
-raw-beside-filtered PNG per dataset and bag into DIR (default docs/real_data).
+writes ``real_data.json``, ``real_data.md`` (the table), ``real_bags.md``, ``heldout.md``
+and ``heldout.json`` (held-out beams) and one raw-beside-filtered PNG per dataset and bag
+into DIR (default docs/real_data).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +38,9 @@ from .bag_plan import PlanOptions, ReplayError, plan_bag
 from .carmen import CarmenError, CarmenLog, parse_log, read_lines
 from .carmen_import import import_log
 from .figures import write_side_by_side
+from .filter_modes import FILTER_MODES
+from .heldout_maps import bag_source, log_source, scores, split_map
+from .heldout_maps import table as heldout_table
 from .mapper import OnlineMapper
 from .params import ParamsError, Value, load_params_file
 
@@ -176,6 +185,22 @@ def table(results: list[DatasetResult]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def held_out(logs: list[Path], bags: list[Path], values: dict[str, Value], workdir: Path) -> dict[str, Any]:
+    """Held-out beam agreement (heldout_maps.scores) of every log and bag, by name."""
+    sources = [log_source(path, workdir) for path in logs] + [bag_source(path, values) for path in bags]
+    return {source.name: scores(*split_map(source, values)) for source in sources}
+
+
+def heldout_markdown(results: dict[str, Any], values: dict[str, Value]) -> str:
+    setting = ", ".join(f"{key} {values[key]}" for key in ("resolution", "p_hit", "p_miss", "clamp"))
+    return (
+        f"Held-out beams (every 10th scan kept out of the map; {setting}; hit, blocked and "
+        "unknown of the trinary map, log-loss and Brier of the scale map):\n\n"
+        + "\n".join(heldout_table(results, ("raw", *FILTER_MODES)))
+        + "\n"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="real_data", description=__doc__.split("\n\n")[0])
     parser.add_argument("datasets", nargs="?", type=Path, default=DEFAULT_DATASETS)
@@ -203,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr
                 )
+            heldout = held_out(logs, sorted(args.bags.glob("*/*.bag")), values, Path(workdir))
         bag_results = []
         for path in sorted(args.bags.glob("*/*.bag")):
             row, mapper = map_bag_file(path, values)
@@ -219,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     if bag_results:
         (args.out / "real_bags.md").write_text(bag_table(bag_results))
         print(bag_table(bag_results))
+    (args.out / "heldout.json").write_text(json.dumps(heldout, indent=1) + "\n")
+    (args.out / "heldout.md").write_text(heldout_markdown(heldout, values))
+    print(heldout_markdown(heldout, values))
     return 0
 
 

@@ -52,11 +52,13 @@ def test_a_map_that_is_the_world_agrees_with_every_beam():
 
 
 def test_a_wall_drawn_thick_raises_the_blocked_rate():
-    # a wall one cell thicker toward the robot is mostly within the two cells before each
-    # end cell (oblique beams cross the extra column earlier); four cells thicker is not
-    one_cell_thicker = agreement(wall_map(WALL_COLUMN - 1))
+    # the two cells before each end cell are not asked (END_TOLERANCE), so a wall one cell
+    # thicker toward the robot is not blocking; two cells thicker is, a little (oblique
+    # beams cross the extra columns earlier); four cells thicker is, clearly
+    assert agreement(wall_map(WALL_COLUMN - 1)).blocked_rate == 0.0
+    two_cells_thicker = agreement(wall_map(WALL_COLUMN - 2))
     thick = agreement(wall_map(WALL_COLUMN - 4))
-    assert 0.0 < one_cell_thicker.blocked_rate < 0.03 < 0.05 < thick.blocked_rate
+    assert 0.0 < two_cells_thicker.blocked_rate < 0.03 < 0.1 < thick.blocked_rate
     assert thick.hit_rate == 1.0
     assert thick.brier > 0.0 and thick.log_loss > agreement(wall_map()).log_loss
 
