@@ -20,7 +20,7 @@ INTERFACES := $(shell find interfaces -type f -not -name '*.md')
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean figures real-data bench soak fuzz filtering
+.PHONY: run test lint setup clean figures real-data sensor-model bench soak fuzz filtering
 
 setup: $(STAMP)
 
@@ -49,6 +49,10 @@ figures: $(STAMP)
 
 real-data: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.real_data
+
+# docs/real_data/sensor_study.md: p_hit / p_miss / clamping chosen by held-out beams (about 15 min).
+sensor-model: $(STAMP)
+	$(BIN)/python -m mrf_occupancy_ros.sensor_study
 
 # docs/filtering.md's results: raw, paper, exact and gated maps on the bags and the real logs.
 filtering: $(STAMP)

@@ -2,33 +2,39 @@
 free space, the line process fixed by the gate of filter_modes.
 
 The prior of eq. 9 couples every cell to its neighbours, so the paper's filter blurs a wall
-into the free space beside it (a planner's beams then look blocked there) and free space
-into the wall. Cut the cliques between the two sides, and give an unobserved cell no data
-term (eq. 11 sums over observed cells; the paper's filter takes an unobserved cell for one
-observed at p = 0.5), and the filter's estimate is, with t+ and K as in filter_modes:
+into the free space beside it (which a planner's beams then find blocked) and free space
+into the wall. Here the structure alone says what is occupied, the paper's filter gives the
+probabilities at the structure and beside it, and free space away from structures is
+smoothed with free space only. With t+ and K as in filter_modes and t- the greatest float32
+below t_occ:
 
-- structure cells S: K (raw obstacles the gate keeps) and the unobserved cells that lie
-  between two raw-occupied cells on a row, column or diagonal (inside a wall no beam has
-  reached): G = max(F, t+), as in the gated mode;
+- structure cells S: K (raw obstacles the gate keeps) and the unobserved cells (no beam
+  has reached them) that the paper's filter calls occupied (F > t_occ: the back of a wall)
+  or that lie between two raw-occupied cells on a row, column or diagonal: G = max(F, t+),
+  as in the gated mode;
+- cells beside S (an 8-neighbour in S): G = min(F, t-), the paper's estimate, never
+  occupied (a noise hit the gate drops, or free space in front of a wall);
 - every other cell i: the kernel's normalised average over its free side,
 
       G_i = sum_j v_j w_j L_j / sum_j v_j w_j,   w_j = 1 for j = i if i is observed, and
       for a neighbour j (within r) that is observed and not raw-occupied; 0 otherwise,
 
-  and G_i = 0 (p = 0.5) where no cell has weight. A noise hit the gate drops is averaged
-  with the free space around it; free space beside a wall is not pulled toward it.
+  and G_i = 0 (p = 0.5) where no cell has weight: an unobserved cell has no data term
+  (eq. 11 sums over observed cells; the paper's filter takes it for one seen at p = 0.5).
 
-G_i depends on L and observed within max(r, 1) of i and on F_i, so the per-scan refresh of
-filter_modes.value_radius gives the batch map of the final layers. ``edge_log_odds`` is the
-batch reference, ``edge_at`` the per-cell numpy path: the same float64 sums, taps in C
-order, then float32, so both give the same bits.
+S at a cell depends on L and observed within 1 of it and on F there, so G_i depends on L
+and observed within max(r, 2) of i and on F within 1: after a scan, cells within
+max(r + 1, 2) of its cells can change (filter_modes.value_radius), and the per-scan refresh
+gives the batch map of the final layers. ``edge_log_odds`` is the batch reference,
+``edge_at`` the per-cell numpy path: the same float64 sums, taps in C order, then float32,
+so both give the same bits.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .filter_modes import LINE_OFFSETS, GateThresholds, kept_at, kept_mask
+from .filter_modes import LINE_OFFSETS, NEIGHBOUR_OFFSETS, GateThresholds, kept_at, kept_mask
 from .kernel import mrf_kernel
 
 
@@ -46,17 +52,24 @@ def edge_log_odds(
     radius = kernel.shape[0] // 2
     pad = max(radius, 1)
     rows, cols = raw.shape
-    padded_raw = np.pad(raw, pad).astype(np.float64)
-    padded_observed = np.pad(observed, pad)
-    padded_occupied = np.pad(occupied, pad)
+
+    def padded(layer: np.ndarray) -> np.ndarray:
+        return np.pad(layer, pad)
 
     def at(layer: np.ndarray, dy: int, dx: int) -> np.ndarray:
         return layer[pad + dy : pad + dy + rows, pad + dx : pad + dx + cols]
 
+    padded_occupied = padded(occupied)
     between = np.zeros_like(occupied)
     for dy, dx in LINE_OFFSETS:
         between |= at(padded_occupied, dy, dx) & at(padded_occupied, -dy, -dx)
-    structure = kept_mask(raw, observed, gate, line_test) | (~observed & between)
+    unreached = ~observed & ((filtered > gate.occupied_above) | between)
+    structure = kept_mask(raw, observed, gate, line_test) | unreached
+    padded_structure = padded(structure)
+    beside = np.zeros_like(structure)
+    for dy, dx in NEIGHBOUR_OFFSETS:
+        beside |= at(padded_structure, dy, dx)
+    padded_raw, padded_observed = padded(raw).astype(np.float64), padded(observed)
     total = np.zeros(raw.shape)
     weight = np.zeros(raw.shape)
     for a in range(kernel.shape[0]):
@@ -66,8 +79,7 @@ def edge_log_odds(
             counted = free_side if dy or dx else observed  # a cell's own L: its data term
             total += kernel[a, b] * counted * at(padded_raw, dy, dx)
             weight += kernel[a, b] * counted
-    average = _ratio(total, weight)
-    return np.where(structure, np.maximum(filtered, gate.kept_floor), average)
+    return _combine(structure, beside, filtered, _ratio(total, weight), gate)
 
 
 def edge_at(
@@ -81,7 +93,7 @@ def edge_at(
 ) -> np.ndarray:
     """G of the edge mode at flat indices ``cells`` of flat (row-major) layers. A target may
     lie on the grid's border (cells beyond it are unobserved); observed cells lie at least
-    1 cell inside it (the mapper's margin)."""
+    2 cells inside it (the mapper's margin)."""
     kernel = mrf_kernel() if kernel is None else kernel
     radius = kernel.shape[0] // 2
     height = raw.size // width
@@ -95,15 +107,23 @@ def edge_at(
     def occupied_at(index: np.ndarray, inside: np.ndarray) -> np.ndarray:
         return inside & observed[index] & (raw[index] > gate.occupied_above)
 
+    def structure_at(dy: int, dx: int) -> np.ndarray:
+        """Whether each target's neighbour at (dy, dx) (0, 0: the target) is in S."""
+        index, inside = neighbour(dy, dx)
+        structure = np.zeros(cells.size, dtype=bool)
+        candidates = np.flatnonzero(occupied_at(index, inside))
+        structure[candidates] = kept_at(index[candidates], raw, observed, width, gate)
+        between = np.zeros(cells.size, dtype=bool)
+        for ly, lx in LINE_OFFSETS:
+            between |= occupied_at(*neighbour(dy + ly, dx + lx)) & occupied_at(*neighbour(dy - ly, dx - lx))
+        unseen = inside & ~observed[index]
+        return structure | (unseen & ((filtered[index] > gate.occupied_above) | between))
+
+    structure = structure_at(0, 0)
+    beside = np.zeros(cells.size, dtype=bool)
+    for dy, dx in NEIGHBOUR_OFFSETS:
+        beside |= structure_at(dy, dx)
     seen = observed[cells]
-    centre_occupied = seen & (raw[cells] > gate.occupied_above)
-    structure = np.zeros(cells.size, dtype=bool)
-    candidates = np.flatnonzero(centre_occupied)
-    structure[candidates] = kept_at(cells[candidates], raw, observed, width, gate)
-    between = np.zeros(cells.size, dtype=bool)
-    for dy, dx in LINE_OFFSETS:
-        between |= occupied_at(*neighbour(dy, dx)) & occupied_at(*neighbour(-dy, -dx))
-    structure |= ~seen & between
     total = np.zeros(cells.size)
     weight = np.zeros(cells.size)
     for a in range(kernel.shape[0]):
@@ -115,8 +135,16 @@ def edge_at(
             there = np.where(inside, raw[index], np.float32(0.0)).astype(np.float64)
             total += kernel[a, b] * counted * there
             weight += kernel[a, b] * counted
-    average = _ratio(total, weight)
-    return np.where(structure, np.maximum(filtered[cells], gate.kept_floor), average)
+    return _combine(structure, beside, filtered[cells], _ratio(total, weight), gate)
+
+
+def _combine(
+    structure: np.ndarray, beside: np.ndarray, filtered: np.ndarray, average: np.ndarray, gate: GateThresholds
+) -> np.ndarray:
+    """max(F, t+) on S, min(F, t-) beside it, the free-side average elsewhere."""
+    below = np.nextafter(gate.occupied_above, np.float32(-np.inf))
+    outside = np.where(beside, np.minimum(filtered, below), average)
+    return np.where(structure, np.maximum(filtered, gate.kept_floor), outside)
 
 
 def _ratio(total: np.ndarray, weight: np.ndarray) -> np.ndarray:

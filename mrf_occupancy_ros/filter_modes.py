@@ -28,16 +28,16 @@
 
 - ``edge``: the paper's filter with the MRF's cliques cut where a structure meets free space
   (a line process fixed by the gate; filter_edge): structure cells S (K, and unobserved
-  cells between two raw-occupied cells on a line) get max(F, t+) as in ``gated``; every
-  other cell the kernel's normalised average over itself (if observed) and its observed
-  neighbours that the raw map does not call occupied. So walls do not bleed into the free
-  space beside them, free space is smoothed only with free space, and an unobserved cell
-  has no data term (it is not taken for a cell observed at p = 0.5).
+  cells that F calls occupied or that lie between two raw-occupied cells on a line) get
+  max(F, t+) as in ``gated``, cells beside S min(F, t-) (never occupied), and every other
+  cell the kernel's normalised average over itself (if observed) and its observed
+  neighbours that the raw map does not call occupied. So only structures are occupied,
+  free space is smoothed with free space only, and an unobserved cell has no data term.
 
 G is a function of the accumulated layers alone (no extra layer, no history), so a batch
 recomputation equals the online result, and G_i depends on cells within 1 of i: after a
-scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``; the
-edge mode's average reaches r, its gate and line test 1).
+scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``; in the
+edge mode max(r + 1, 2), filter_edge).
 ``published_log_odds`` computes G over whole arrays (the batch reference), and
 ``published_at`` at listed cells of the grid's flat layers (the per-scan numpy path;
 compiled.apply_cells does the same float32 comparisons).
@@ -76,6 +76,8 @@ def validate_filter_mode(mode: str) -> None:
 
 def value_radius(mode: str, kernel_radius: int) -> int:
     """Cells farther than this from a scan's cells keep their published value."""
+    if mode == "edge":  # S of a neighbour reads F there and L within 1 of it
+        return max(kernel_radius + 1, 2)
     return kernel_radius if mode == "linear" else max(kernel_radius, 1)
 
 

@@ -5,8 +5,9 @@ out, and the raw map and each filter mode's map asked about the held-out beams
 
     python -m mrf_occupancy_ros.sensor_study [--datasets DIR] [--bags DIR] [--out DIR]
 
-The settings are ranked by the raw map's held-out log-loss, averaged over the recordings
-(each recording weighs the same); the hit and blocked rates are reported beside it.
+The settings are ranked by the held-out log-loss of the ``edge`` map (the one the README
+recommends for planners), averaged over the recordings (each weighs the same); the raw
+map's and the other modes' log-loss, hit and blocked rates are reported beside it.
 Everything else is config/real_lidar.yaml's.
 """
 
@@ -31,8 +32,11 @@ from .real_data import DEFAULT_BAGS, DEFAULT_DATASETS, DEFAULT_PARAMS, REPO
 
 P_HIT = (0.6, 0.7, 0.8, 0.9)
 P_MISS = (0.1, 0.2, 0.3, 0.4, 0.45)
-CLAMPS = (None, (-2.0, 3.5))
-"""The grid: OctoMap's clamping bounds, or none."""
+CLAMPED = ((0.7, 0.4), (0.8, 0.3), (0.7, 0.45))
+"""(p_hit, p_miss) also mapped clamped: OctoMap's model, the best unclamped one, the old one."""
+CLAMPS = ((-2.0, 3.5), (-100.0, 3.5))
+"""OctoMap's clamping bounds, and its upper bound alone (-100: the parameter's floor)."""
+RANK_BY = "edge"
 
 
 @dataclass(frozen=True)
@@ -53,7 +57,10 @@ class Setting:
         return {"p_hit": self.p_hit, "p_miss": self.p_miss, **clamp}
 
 
-GRID = tuple(Setting(h, m, c) for c in CLAMPS for h in P_HIT for m in P_MISS)
+GRID = (
+    *(Setting(h, m, None) for h in P_HIT for m in P_MISS),
+    *(Setting(h, m, c) for c in CLAMPS for h, m in CLAMPED),
+)
 
 
 def sweep(sources: list[Source], values: dict[str, Value], grid=GRID) -> dict[str, dict[str, Any]]:
@@ -75,16 +82,16 @@ def mean(results: dict[str, Any], label: str, key: str) -> float:
 
 
 def markdown(results: dict[str, dict[str, Any]], modes: tuple[str, ...]) -> str:
-    """Settings ranked by the raw map's mean held-out log-loss; per setting the means over
-    the recordings of the raw map and of each mode, and the raw log-loss per recording."""
-    ranked = sorted(results, key=lambda setting: mean(results[setting], "raw", "log_loss"))
+    """Settings ranked by the RANK_BY map's mean held-out log-loss; per setting the means
+    over the recordings of the raw map and of each mode, and its log-loss per recording."""
+    ranked = sorted(results, key=lambda setting: mean(results[setting], RANK_BY, "log_loss"))
     names = list(next(iter(results.values())))
     header = ["p_hit / p_miss", "raw log-loss", "raw hit", "raw blocked"]
     for mode in modes:
         header += [f"{mode} log-loss", f"{mode} hit", f"{mode} blocked"]
-    header += [f"{name} raw log-loss" for name in names]
+    header += [f"{name} {RANK_BY} log-loss" for name in names]
     lines = [
-        "Sensor models ranked by the raw map's held-out log-loss (mean over the "
+        f"Sensor models ranked by the {RANK_BY} map's held-out log-loss (mean over the "
         f"{len(names)} recordings; every 10th scan held out; hit and blocked of the trinary "
         "map, log-loss of the scale map):",
         "",
@@ -100,7 +107,7 @@ def markdown(results: dict[str, dict[str, Any]], modes: tuple[str, ...]) -> str:
                 f"{mean(row, label, 'hit_rate'):.3f}",
                 f"{mean(row, label, 'blocked_rate'):.4f}",
             ]
-        cells += [f"{row[name]['raw']['log_loss']:.4f}" for name in names]
+        cells += [f"{row[name][RANK_BY]['log_loss']:.4f}" for name in names]
         lines.append(f"| {' | '.join(cells)} |")
     return "\n".join(lines) + "\n"
 

@@ -29,36 +29,38 @@ def edge(raw: np.ndarray, observed: np.ndarray | None = None) -> tuple[np.ndarra
     return published_log_odds("edge", raw, filtered, observed, GATE, kernel=mrf_kernel()), filtered
 
 
-def test_free_space_beside_a_wall_is_not_pulled_toward_it_and_a_lone_hit_goes():
+def test_only_structures_are_occupied_and_free_space_is_smoothed_with_free_space():
     raw = np.full((9, 12), 2 * L_MISS, dtype=np.float32)  # free space seen twice
     raw[1:8, 6] = 3 * L_HIT  # a wall one cell thick, hit three times
     raw[4, 2] = L_HIT  # a lone single hit: noise
     shown, filtered = edge(raw)
     assert (shown[1:8, 6] == np.maximum(filtered[1:8, 6], FLOOR)).all()  # the wall: as gated
-    # Beside the wall, F is pulled up toward it; the edge map averages free space only.
-    assert filtered[4, 5] > 2 * L_MISS + 1.0 and shown[4, 5] == pytest.approx(2 * L_MISS)
-    assert shown[4, 2] == pytest.approx(0.2 * L_HIT + 0.8 * 2 * L_MISS) and shown[4, 2] < 0
+    # Beside the wall: the paper's estimate, pulled toward the wall but never occupied.
+    assert shown[4, 5] == filtered[4, 5] and 2 * L_MISS + 1.0 < filtered[4, 5] < T_OCC
+    # Away from it, free space averaged with free space only (the lone hit left out).
+    assert shown[4, 4] == pytest.approx(2 * L_MISS) and shown[4, 3] == pytest.approx(2 * L_MISS)
+    assert shown[4, 2] == pytest.approx(0.2 * L_HIT + 0.8 * 2 * L_MISS)  # the noise hit: its data term
     values = occupancy_values(shown, np.ones(raw.shape, dtype=bool))
-    assert (values[1:8, 6] == 100).all() and (values[:, 5] == 0).all() and values[4, 2] == 0
+    assert (values[1:8, 6] == 100).all() and np.count_nonzero(values == 100) == 7 and values[4, 2] == 0
 
 
-def test_a_cell_inside_a_wall_that_no_beam_reached_is_part_of_it():
-    raw = np.full((7, 7), 2 * L_MISS, dtype=np.float32)
+def test_a_cell_no_beam_reached_is_structure_behind_a_wall_or_inside_one():
+    raw = np.full((8, 7), 2 * L_MISS, dtype=np.float32)
     observed = np.ones(raw.shape, dtype=bool)
-    raw[2:5, 2:5] = 3 * L_HIT  # a pillar seen from outside: its centre was never observed
-    raw[3, 3], observed[3, 3] = 0.0, False
-    observed[0, :] = False  # a row beyond the free space, never seen
-    raw[0, :] = 0.0
+    raw[:2], observed[:2] = 0.0, False  # behind the wall: never seen
+    raw[2] = 3 * L_HIT  # a wall along row 2, seen from below
+    raw[5, 2] = raw[5, 4] = 3 * L_HIT  # two posts with a cell between that no beam reached
+    raw[5, 3], observed[5, 3] = 0.0, False
     shown, filtered = edge(raw, observed)
-    assert shown[3, 3] == max(filtered[3, 3], FLOOR)
-    # An unobserved cell with only free neighbours averages them (no data term of its own).
-    assert shown[0, 0] == pytest.approx(2 * L_MISS)
-    # Unobserved, touching the pillar only diagonally and between no two of its cells: not structure.
-    raw[:, :] = 0.0
-    observed[:, :] = False
-    raw[3, 3], observed[3, 3] = 3 * L_HIT, True
+    assert filtered[1, 3] > T_OCC and shown[1, 3] == filtered[1, 3]  # the back of the wall
+    assert filtered[0, 3] == 0.0 and shown[0, 3] == 0.0  # beyond it: unknown (p = 0.5)
+    assert filtered[5, 3] < T_OCC and shown[5, 3] == FLOOR  # between them: part of the structure
+    # An unobserved cell beside free space only has no data term: the free cells' average.
+    raw[:2] = 2 * L_MISS
+    raw[2] = 0.0
+    observed[2] = False
     alone, _ = edge(raw, observed)
-    assert alone[2, 2] == 0.0 and alone[3, 3] == max(filter_map(raw, mrf_kernel())[3, 3], FLOOR)
+    assert alone[2, 6] == pytest.approx(2 * L_MISS)
 
 
 CONFIGS = {
@@ -101,8 +103,7 @@ def test_the_online_map_is_the_edge_map_of_the_online_layers(name: str, monkeypa
     for scan, pose in hokuyo_like(3, 30, False):
         gated.insert_scan(scan, pose)
     assert np.array_equal(gated.raw, mapper.raw) and np.array_equal(gated.filtered, mapper.filtered)
-    changed = np.count_nonzero(gated.filtered_values != mapper.filtered_values)
-    assert changed > 10 if mapper.radius else changed == 0  # with a 1 x 1 kernel both are L
+    assert np.count_nonzero(gated.filtered_values != mapper.filtered_values) > 0
 
 
 def test_a_live_switch_to_the_edge_mode_gives_the_map_mapped_in_it():
