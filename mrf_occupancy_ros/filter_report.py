@@ -10,7 +10,11 @@ from typing import Any
 import numpy as np
 
 from .figures import write_side_by_side
-from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SWEEP
+from .filter_modes import FILTER_MODES
+from .filter_variants import GATED, HEADLINE, HELDOUT_SWEEP, PAPER, SEED_VARIANTS, SWEEP
+from .grid import CellBox
+from .heldout_maps import table as heldout_table
+from .heldout_maps import wins
 from .mapper import OnlineMapper
 from .metrics import truth_values
 from .worlds import World
@@ -29,15 +33,30 @@ SIM_COLUMNS = (
 
 def modes_figure(path: Path, truth: World, raw: OnlineMapper, maps: dict[str, OnlineMapper]) -> Path:
     """A PNG of the ground truth, ``raw``'s raw map and the published map of each of ``maps``
-    (label: online mapper of the same scans, so on the same lattice)."""
-    lattice = (raw.origin, raw.resolution, raw.raw_values.shape)
-    for label, mapper in maps.items():
-        if (mapper.origin, mapper.resolution, mapper.raw_values.shape) != lattice:
-            raise ValueError(f"the {label} map is not on the raw map's lattice")
+    (label: online mapper of the same scans at the raw map's resolution, so on the same
+    lattice; a mode with a wider margin grows another grid, shown over the raw map's box)."""
     values = [truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin), raw.raw_values]
-    values += [mapper.filtered_values for mapper in maps.values()]
+    for label, mapper in maps.items():
+        if mapper.resolution != raw.resolution:
+            raise ValueError(f"the {label} map is not on the raw map's lattice")
+        values.append(_on_box(mapper, raw.grid.box))
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_side_by_side(path, values, ["truth", "raw", *maps], raw.resolution)
+
+
+def _on_box(mapper: OnlineMapper, box: CellBox) -> np.ndarray:
+    """``mapper``'s published values over ``box`` (global cells), -1 beyond its grid."""
+    grid = mapper.grid.box
+    common = CellBox(max(box.x0, grid.x0), max(box.y0, grid.y0), min(box.x1, grid.x1), min(box.y1, grid.y1))
+    out = np.full((box.y1 - box.y0, box.x1 - box.x0), -1, dtype=np.int8)
+    if common.x0 < common.x1 and common.y0 < common.y1:
+        rows, cols = mapper.grid.slices(common)
+        target = (
+            slice(common.y0 - box.y0, common.y1 - box.y0),
+            slice(common.x0 - box.x0, common.x1 - box.x0),
+        )
+        out[target] = mapper.filtered_values[rows, cols]
+    return out
 
 
 def seed_markdown(name: str, runs: list[dict[str, dict[str, float]]]) -> list[str]:
@@ -53,7 +72,8 @@ def seed_markdown(name: str, runs: list[dict[str, dict[str, float]]]) -> list[st
         )
         return " / ".join(map(str, counts))
 
-    maps = [("raw", False), *((variant.label, variant.filter_mode == "gated") for variant in SEED_VARIANTS)]
+    present = [variant for variant in SEED_VARIANTS if variant.label in runs[0]]
+    maps = [("raw", False), *((variant.label, variant.filter_mode == "gated") for variant in present)]
     rows = [
         [
             label,
@@ -110,9 +130,14 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def results_markdown(
-    worlds: dict[str, Any], logs: dict[str, Any], repeats: int, seeds: dict[str, list[Any]] | None = None
+    worlds: dict[str, Any],
+    logs: dict[str, Any],
+    repeats: int,
+    seeds: dict[str, list[Any]] | None = None,
+    heldout: dict[str, Any] | None = None,
 ) -> str:
-    """The RESULTS part of docs/filtering.md (``seeds``: seed_runs by world)."""
+    """The RESULTS part of docs/filtering.md (``seeds``: seed_runs by world; ``heldout``:
+    filter_study.held_out_source by recording)."""
     met = targets(worlds, logs)
     lines = [
         f"Targets of the gated mode (paper kernel n_v = 3, σ² = 0.25), {sum(row[-1] for row in met)} of "
@@ -150,6 +175,8 @@ def results_markdown(
                 [name, *(f"{r['endpoints_on_occupied']:.3f} ({r['occupied_cells']})" for r in results)]
             )
         lines += _table(["log", *labels], rows)
+    if heldout:
+        lines += heldout_markdown(heldout)
     for name, runs in (seeds or {}).items():
         lines += seed_markdown(name, runs)
     lines += ["", "Sweep (batch from the same raw maps):", ""]
@@ -169,6 +196,45 @@ def results_markdown(
     if not logs:
         lines += ["", "(The real logs were not found, so their rows are missing.)"]
     return "\n".join(lines) + "\n"
+
+
+def heldout_markdown(heldout: dict[str, Any]) -> list[str]:
+    """The held-out part of the results: the online maps of every mode on each recording,
+    each mode's verdict against the raw map, and the batch sweep's means."""
+    online = {name: source["online"] for name, source in heldout.items()}
+    verdicts = {mode: sum(wins(maps[mode], maps["raw"]) for maps in online.values()) for mode in FILTER_MODES}
+    lines = [
+        "",
+        "**Held-out beams** (heldout_maps; every 10th scan of each recording kept out of the map, "
+        "config/real_lidar.yaml, paper kernel n_v = 3, σ² = 0.25, online maps): hit, blocked and "
+        "unknown of the trinary map, log-loss and Brier of the scale map. A mode beats the raw map "
+        "when its hit rate is ≥ raw and its blocked rate ≤ raw, one of them strictly, and its "
+        "log-loss is lower. Recordings where each mode beats raw: "
+        + ", ".join(f"{mode} {count} of {len(online)}" for mode, count in verdicts.items())
+        + ".",
+        "",
+        *heldout_table(online, ("raw", *FILTER_MODES)),
+        "",
+        "Held-out sweep (batch from the same raw maps; means over the recordings):",
+        "",
+    ]
+    rows = []
+    for variant in HELDOUT_SWEEP:
+        scored = [(source["sweep"][variant.label], source["online"]["raw"]) for source in heldout.values()]
+        means = [
+            float(np.mean([s[key] for s, _ in scored])) for key in ("hit_rate", "blocked_rate", "log_loss")
+        ]
+        beaten = sum(wins(s, raw) for s, raw in scored)
+        rows.append(
+            [
+                variant.label,
+                f"{means[0]:.3f}",
+                f"{means[1]:.4f}",
+                f"{means[2]:.4f}",
+                f"{beaten} of {len(scored)}",
+            ]
+        )
+    return lines + _table(["filter", "hit", "blocked", "log-loss", "beats raw"], rows)
 
 
 def write_results(document: Path, results: str) -> None:

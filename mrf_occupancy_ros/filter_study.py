@@ -1,10 +1,12 @@
-"""The filter modes measured: raw, the paper's filter, the exact kernel and the gated mode,
-on the simulated worlds (the replay metrics against ground truth) and on the real CARMEN
-logs (end-point consistency), over a range of n_v and sigma^2. Writes the results part of
+"""The filter modes measured: raw, the paper's filter, the exact kernel, the gated and the
+edge mode, on the simulated worlds (the replay metrics against ground truth), on the real
+CARMEN logs (end-point consistency) and on the logs and robot bags with every 10th scan
+held out (held-out beams, heldout_maps), over a range of n_v and sigma^2. Writes the results part of
 docs/filtering.md (between its RESULTS markers, filter_report), docs/filtering/filter_study.json
-and docs/filtering/<world>_modes.png (truth, raw, paper and gated maps of each world).
+and docs/filtering/<world>_modes.png (truth, raw, paper, gated and edge maps of each world).
 
-    python -m mrf_occupancy_ros.filter_study [--docs DIR] [--datasets DIR] [--repeats N] [--seeds N]
+    python -m mrf_occupancy_ros.filter_study [--docs DIR] [--datasets DIR] [--bags DIR] [--repeats N]
+                                             [--seeds N]
 
 Headline variants are mapped online, scan by scan, exactly as the node maps (the filter
 mode set as a parameter), and their per-scan cost is the median integration time of the
@@ -37,12 +39,13 @@ from .carmen_import import import_log
 from .conversions import occupancy_values, probability
 from .filter_modes import published_log_odds
 from .filter_report import modes_figure, results_markdown, write_results
-from .filter_variants import GATED, HEADLINE, PAPER, SEED_VARIANTS, SWEEP, Variant
+from .filter_variants import EDGE, GATED, HEADLINE, HELDOUT_SWEEP, PAPER, SEED_VARIANTS, SWEEP, Variant
 from .filtering import dilate_known, filter_map
+from .heldout_maps import Source, layer_scores, scores, shared_sources, split_map
 from .mapper import OnlineMapper
 from .metrics import Visibility, align, map_metrics, visibility
 from .params import ParamsError, Value, load_params_file
-from .real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, REPO, consistency, log_endpoints
+from .real_data import DEFAULT_BAGS, DEFAULT_DATASETS, DEFAULT_PARAMS, REPO, consistency, log_endpoints
 from .replay import bundled_bag
 from .sim_cli import simulate
 from .worlds import World
@@ -59,8 +62,9 @@ def batch_layers(mapper: OnlineMapper, variant: Variant) -> tuple[np.ndarray, np
     known = dilate_known(mapper.observed, kernel.shape[0] // 2, pad=False)
     output = mapper.config.output
     shown = published_log_odds(
-        variant.filter_mode, mapper.raw, filtered, mapper.observed, mapper.config.gate, variant.line_test
-    )
+        variant.filter_mode, mapper.raw, filtered, mapper.observed, mapper.config.gate, variant.line_test,
+        kernel,
+    )  # fmt: skip
     values = occupancy_values(shown, known, "trinary", output.occupied_thresh, output.free_thresh)
     return values, shown
 
@@ -101,7 +105,7 @@ def world_metrics(
 
 def simulated_world(name: str, repeats: int, figure: Path | None = None) -> dict[str, Any]:
     """Metrics of the raw map, every sweep variant and the online headline maps of one world;
-    with ``figure``, a PNG there of its truth, raw, paper and gated maps (modes_figure)."""
+    with ``figure``, a PNG there of its truth, raw, paper, gated and edge maps (modes_figure)."""
     bag, params_path = bundled_bag(name)
     values = load_params_file(params_path)
     plan = plan_bag(bag)
@@ -115,7 +119,8 @@ def simulated_world(name: str, repeats: int, figure: Path | None = None) -> dict
     truth, seen, mapper = base.truth, visibility(base.truth, base.views), base.mapper
     headline = map_headline(run, repeats)
     if figure is not None:
-        modes_figure(figure, truth, mapper, {"paper": headline.maps[PAPER], "gated": headline.maps[GATED]})
+        shown = {"paper": headline.maps[PAPER], "gated": headline.maps[GATED], "edge": headline.maps[EDGE]}
+        modes_figure(figure, truth, mapper, shown)
     return {
         "raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw),
         "sweep": {
@@ -178,10 +183,24 @@ def real_log(path: Path, values: dict[str, Value], workdir: Path) -> dict[str, A
     }
 
 
+def held_out_source(source: Source, values: dict[str, Value]) -> dict[str, Any]:
+    """Held-out beam agreement (heldout_maps) of one recording mapped with every 10th scan
+    kept out: the online raw map and every mode's (``online``, the configured kernel), and
+    the HELDOUT_SWEEP variants computed in batch from the same raw map (``sweep``)."""
+    mapper, beams = split_map(source, values)
+    sweep = {}
+    for variant in HELDOUT_SWEEP:
+        kernel = variant.filter_config().kernel()
+        known = dilate_known(mapper.observed, kernel.shape[0] // 2, pad=False)
+        sweep[variant.label] = layer_scores(batch_layers(mapper, variant)[1], known, mapper, beams)
+    return {"online": scores(mapper, beams), "sweep": sweep}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="filter_study", description=__doc__.split("\n\n")[0])
     parser.add_argument("--docs", type=Path, default=REPO / "docs", help="folder of filtering.md")
     parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs (*/*.log.gz)")
+    parser.add_argument("--bags", type=Path, default=DEFAULT_BAGS, help="robot bags (*/*.bag)")
     parser.add_argument("--repeats", type=int, default=5, help="alternating timed runs per headline map")
     parser.add_argument("--seeds", type=int, default=10, help="simulated runs per world (0: none)")
     args = parser.parse_args(argv)
@@ -196,11 +215,20 @@ def main(argv: list[str] | None = None) -> int:
             for path in sorted(args.datasets.glob("*/*.log.gz")):
                 logs[path.parent.name] = real_log(path, values, Path(workdir))
                 print(f"filter_study: {path.parent.name} done", file=sys.stderr)
-        results = results_markdown(worlds, logs, args.repeats, seeds)
+            heldout = {}
+            for source in shared_sources(args.datasets, args.bags, values, Path(workdir)):
+                heldout[source.name] = held_out_source(source, values)
+                print(f"filter_study: {source.name} held out", file=sys.stderr)
+        results = results_markdown(worlds, logs, args.repeats, seeds, heldout)
         write_results(args.docs / "filtering.md", results)
         out = figures / "filter_study.json"
         out.write_text(
-            json.dumps({"worlds": worlds, "logs": logs, "seeds": seeds}, indent=1, ensure_ascii=False) + "\n"
+            json.dumps(
+                {"worlds": worlds, "logs": logs, "seeds": seeds, "heldout": heldout},
+                indent=1,
+                ensure_ascii=False,
+            )
+            + "\n"
         )
     except (ReplayError, BagError, CarmenError, ParamsError, ValueError, OSError) as error:
         print(f"filter_study: {error}", file=sys.stderr)

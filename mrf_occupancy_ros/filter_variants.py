@@ -39,16 +39,25 @@ class Variant:
 
 PAPER, EXACT = Variant("paper", 3, 0.25, "linear"), Variant("exact", 3, 0.25, "linear")
 GATED, EXACT_GATED = Variant("paper", 3, 0.25, "gated"), Variant("exact", 3, 0.25, "gated")
+EDGE = Variant("paper", 3, 0.25, "edge")
 NO_LINE_TEST = Variant("paper", 3, 0.25, "gated", line_test=False)
-HEADLINE = (PAPER, EXACT, GATED, EXACT_GATED)
-SEED_VARIANTS = (PAPER, GATED, NO_LINE_TEST)
+HEADLINE = (PAPER, EXACT, GATED, EXACT_GATED, EDGE)
+SEED_VARIANTS = (PAPER, GATED, NO_LINE_TEST, EDGE)
 SWEEP = (
     *(
         Variant(kernel, size, sigma2, mode)
         for kernel, sizes in (("paper", (3, 5, 7)), ("exact", (3,)))
         for size in sizes
         for sigma2 in (0.1, 0.25, 1.0)
-        for mode in ("linear", "gated")
+        for mode in ("linear", "gated", "edge")
+        if not (kernel == "exact" and mode == "edge")  # its 27 x 27 free-side average: slow in batch
     ),
     NO_LINE_TEST,
 )
+HELDOUT_SWEEP = tuple(
+    Variant("paper", size, sigma2, mode)
+    for size in (3, 5)
+    for sigma2 in (0.1, 0.25, 1.0)
+    for mode in ("linear", "gated", "edge")
+)
+"""The kernels and modes also asked about held-out beams of the real recordings (batch)."""

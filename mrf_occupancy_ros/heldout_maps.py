@@ -20,6 +20,7 @@ from .bag_mapping import map_bags
 from .bag_plan import BagPlan, PlanOptions, plan_bag
 from .carmen import parse_log, read_lines
 from .carmen_import import import_log
+from .conversions import occupancy_values
 from .filter_modes import FILTER_MODES
 from .heldout import HOLDOUT_EVERY, Beams, beam_agreement, held_out_beams
 from .mapper import OnlineMapper, OutputConfig
@@ -99,6 +100,22 @@ def scores(
         mapper.set_filter(replace(mapper.config.filter, filter_mode=mode))
         results[mode] = scored("filtered_values")
     return results
+
+
+def layer_scores(
+    log_odds: np.ndarray, known: np.ndarray, mapper: OnlineMapper, beams: Beams
+) -> dict[str, float | int]:
+    """Held-out agreement of log-odds ``log_odds`` (and ``known``) on ``mapper``'s lattice, as
+    ``scores`` measures a map: trinary rates, scale log-loss and Brier (batch maps)."""
+    output = mapper.config.output
+    thresholds = {"occupied_thresh": output.occupied_thresh, "free_thresh": output.free_thresh}
+
+    def agreement(mode: str) -> dict[str, float | int]:
+        values = occupancy_values(log_odds, known, mode, **thresholds)
+        return beam_agreement(values, mapper.origin, mapper.resolution, beams, **thresholds).as_dict()
+
+    probabilities = agreement("scale")
+    return agreement("trinary") | {key: probabilities[key] for key in ("log_loss", "brier")}
 
 
 def wins(score: dict[str, float], raw: dict[str, float]) -> bool:
