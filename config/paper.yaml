@@ -38,8 +38,10 @@
     kernel_size: 3                             # n_v of the paper kernel (odd, 3..31).
     sigma2: 0.25                               # sigma^2 of the MRF likelihood (larger = smoother).
     exact_eps: 0.001                           # Mass the exact kernel may drop at its window edge.
-    filter_mode: linear                        # What map shows: linear (the paper's v_n (*) L) or gated
-                                               # (linear, but raw obstacles hit twice or in a line are kept).
+    filter_mode: linear                        # What map shows: linear (the paper's v_n (*) L), gated
+                                               # (linear, but raw obstacles hit twice or in a line are kept)
+                                               # or edge (only structures occupied; free space smoothed
+                                               # with free space; for planners, docs/filtering.md).
     # Output.
     output_mode: trinary                       # OccupancyGrid values: trinary (0/100/-1) or scale (0..100/-1).
     occupied_thresh: 0.65                      # Probability above which a cell is occupied.

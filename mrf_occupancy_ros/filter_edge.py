@@ -91,49 +91,49 @@ def edge_at(
     gate: GateThresholds,
     kernel: np.ndarray | None = None,
 ) -> np.ndarray:
-    """G of the edge mode at flat indices ``cells`` of flat (row-major) layers. A target may
-    lie on the grid's border (cells beyond it are unobserved); observed cells lie at least
-    2 cells inside it (the mapper's margin)."""
+    """G of the edge mode at flat indices ``cells`` of flat (row-major) layers.
+
+    The mapper keeps every observed cell at least value_radius (max(r + 1, 2)) inside the
+    grid, and L and F are 0 more than r from an observed cell, so every cell within
+    max(r, 2) of the grid's border is unobserved with L = F = 0: a target's neighbour index
+    that leaves the grid (wrapping to another row, or clipped to the array) lands on such a
+    cell, which reads as the batch rule reads a cell beyond the grid.
+    """
     kernel = mrf_kernel() if kernel is None else kernel
     radius = kernel.shape[0] // 2
-    height = raw.size // width
-    rows, cols = np.divmod(cells, width)
-
-    def neighbour(dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:
-        """(flat index, inside the grid) of each target's neighbour at (dy, dx)."""
-        inside = (rows + dy >= 0) & (rows + dy < height) & (cols + dx >= 0) & (cols + dx < width)
-        return np.where(inside, cells + dy * width + dx, 0), inside
-
-    def occupied_at(index: np.ndarray, inside: np.ndarray) -> np.ndarray:
-        return inside & observed[index] & (raw[index] > gate.occupied_above)
+    reach = max(radius, 2)
+    last = raw.size - 1
+    index = {
+        (dy, dx): np.clip(cells + (dy * width + dx), 0, last)
+        for dy in range(-reach, reach + 1)
+        for dx in range(-reach, reach + 1)
+    }
+    seen = {offset: observed[at] for offset, at in index.items()}
+    occupied = {offset: seen[offset] & (raw[at] > gate.occupied_above) for offset, at in index.items()}
 
     def structure_at(dy: int, dx: int) -> np.ndarray:
         """Whether each target's neighbour at (dy, dx) (0, 0: the target) is in S."""
-        index, inside = neighbour(dy, dx)
+        here = occupied[dy, dx]
         structure = np.zeros(cells.size, dtype=bool)
-        candidates = np.flatnonzero(occupied_at(index, inside))
-        structure[candidates] = kept_at(index[candidates], raw, observed, width, gate)
+        candidates = np.flatnonzero(here)
+        structure[candidates] = kept_at(index[dy, dx][candidates], raw, observed, width, gate)
         between = np.zeros(cells.size, dtype=bool)
         for ly, lx in LINE_OFFSETS:
-            between |= occupied_at(*neighbour(dy + ly, dx + lx)) & occupied_at(*neighbour(dy - ly, dx - lx))
-        unseen = inside & ~observed[index]
-        return structure | (unseen & ((filtered[index] > gate.occupied_above) | between))
+            between |= occupied[dy + ly, dx + lx] & occupied[dy - ly, dx - lx]
+        unreached = (filtered[index[dy, dx]] > gate.occupied_above) | between
+        return structure | (~seen[dy, dx] & unreached)
 
     structure = structure_at(0, 0)
     beside = np.zeros(cells.size, dtype=bool)
     for dy, dx in NEIGHBOUR_OFFSETS:
         beside |= structure_at(dy, dx)
-    seen = observed[cells]
     total = np.zeros(cells.size)
     weight = np.zeros(cells.size)
     for a in range(kernel.shape[0]):
         for b in range(kernel.shape[1]):
-            dy, dx = a - radius, b - radius
-            index, inside = neighbour(dy, dx)
-            free_side = inside & observed[index] & ~occupied_at(index, inside)
-            counted = free_side if dy or dx else seen
-            there = np.where(inside, raw[index], np.float32(0.0)).astype(np.float64)
-            total += kernel[a, b] * counted * there
+            offset = (a - radius, b - radius)
+            counted = seen[offset] & ~occupied[offset] if any(offset) else seen[offset]
+            total += kernel[a, b] * counted * raw[index[offset]].astype(np.float64)
             weight += kernel[a, b] * counted
     return _combine(structure, beside, filtered[cells], _ratio(total, weight), gate)
 

@@ -296,6 +296,7 @@ class OnlineMapper:
         names = ("raw", "filtered", "observed", "filtered_known")
         if any(name not in layers or np.shape(layers[name]) != shape for name in names):
             raise ValueError(f"need the layers {', '.join(names)}, each shaped {shape}")
+        previous = (self.grid.box, self.grid.layers)
         self.grid.box = box
         self.grid.layers = {
             name: np.ascontiguousarray(layers[name], dtype=spec.dtype)
@@ -303,7 +304,14 @@ class OnlineMapper:
             else np.full(shape, spec.fill, dtype=spec.dtype)
             for name, spec in LAYERS.items()
         }
-        self._refresh_values(box)
+        observed_box = self._observed_box()
+        try:  # a mode that reads beyond the kernel (edge) needs its margin around the cells
+            if observed_box is not None and self.margin > self.radius:
+                self.grid.ensure(observed_box.dilated(self.margin))
+        except MapCapacityError:
+            self.grid.box, self.grid.layers = previous
+            raise
+        self._refresh_values(self.grid.box)
         self.revision += 1
 
     def published_log_odds(self, box: CellBox | None = None) -> np.ndarray:

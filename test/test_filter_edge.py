@@ -125,3 +125,24 @@ def test_a_map_beats_the_raw_one_only_when_no_worse_on_both_rates_and_lower_log_
     assert not wins(score(0.8, 0.01, 0.09), raw)  # nothing strictly better
     assert not wins(score(0.9, 0.011, 0.05), raw)  # blocks more
     assert not wins(score(0.81, 0.009, 0.1), raw)  # no lower log-loss
+
+
+def test_a_state_restored_into_the_edge_mode_gets_its_margin_and_its_map():
+    linear = OnlineMapper(MapperConfig(resolution=0.1))
+    for scan, pose in hokuyo_like(2, 20, False):
+        linear.insert_scan(scan, pose)
+    rows = np.flatnonzero(linear.observed.any(axis=1))
+    cols = np.flatnonzero(linear.observed.any(axis=0))
+    box = linear.grid.box
+    tight = type(box)(box.x0 + int(cols[0]), box.y0 + int(rows[0]), box.x0 + int(cols[-1]) + 1,
+                      box.y0 + int(rows[-1]) + 1)  # fmt: skip
+    rows, cols = linear.grid.slices(tight)  # observed cells touch this box's border
+    names = ("raw", "filtered", "observed", "filtered_known")
+    edged = OnlineMapper(CONFIGS["trinary"])
+    edged.restore(tight, {name: linear.grid[name][rows, cols].copy() for name in names})
+    assert edged.grid.box.x0 <= tight.x0 - 2 and edged.grid.box.x1 >= tight.x1 + 2
+    config = CONFIGS["trinary"]
+    shown = published_log_odds(
+        "edge", edged.raw, edged.filtered, edged.observed, config.gate, kernel=edged.kernel
+    )
+    assert np.array_equal(edged.filtered_values, occupancy_values(shown, edged.filtered_known))
