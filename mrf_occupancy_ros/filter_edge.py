@@ -101,32 +101,47 @@ def edge_at(
     """
     kernel = mrf_kernel() if kernel is None else kernel
     radius = kernel.shape[0] // 2
-    reach = max(radius, 2)
     last = raw.size - 1
-    index = {
-        (dy, dx): np.clip(cells + (dy * width + dx), 0, last)
-        for dy in range(-reach, reach + 1)
-        for dx in range(-reach, reach + 1)
-    }
-    seen = {offset: observed[at] for offset, at in index.items()}
-    occupied = {offset: seen[offset] & (raw[at] > gate.occupied_above) for offset, at in index.items()}
+
+    def layers_at(targets: np.ndarray, reach: int) -> tuple[dict, dict, dict]:
+        """(flat index, observed, raw-occupied) at every offset within ``reach`` of each target
+        (indices leaving the array are clipped into it: see above)."""
+        offsets = [(dy, dx) for dy in range(-reach, reach + 1) for dx in range(-reach, reach + 1)]
+        index = {(dy, dx): np.clip(targets + (dy * width + dx), 0, last) for dy, dx in offsets}
+        seen = {offset: observed[at] for offset, at in index.items()}
+        occupied = {offset: seen[offset] & (raw[at] > gate.occupied_above) for offset, at in index.items()}
+        return index, seen, occupied
+
+    index, seen, occupied = layers_at(cells, max(radius, 1))
+    # Only a target that is unobserved, raw-occupied, or touches such a cell can be in S or
+    # beside it; S is worked out (2 cells out) for those alone.
+    near = occupied[0, 0] | ~seen[0, 0]
+    for offset in NEIGHBOUR_OFFSETS:
+        near |= occupied[offset] | ~seen[offset]
+    chosen = np.flatnonzero(near)
+    wide_index, wide_seen, wide_occupied = layers_at(cells[chosen], 2)
+    inner = [(0, 0), *NEIGHBOUR_OFFSETS]
+    # K once for each raw-occupied cell that is, or touches, a chosen target.
+    candidates = np.unique(np.concatenate([wide_index[o][wide_occupied[o]] for o in inner]))
+    kept = np.zeros(raw.size, dtype=bool)  # K at ``candidates`` only
+    kept[candidates] = kept_at(candidates, raw, observed, width, gate)
 
     def structure_at(dy: int, dx: int) -> np.ndarray:
-        """Whether each target's neighbour at (dy, dx) (0, 0: the target) is in S."""
-        here = occupied[dy, dx]
-        structure = np.zeros(cells.size, dtype=bool)
-        candidates = np.flatnonzero(here)
-        structure[candidates] = kept_at(index[dy, dx][candidates], raw, observed, width, gate)
-        between = np.zeros(cells.size, dtype=bool)
+        """Whether each chosen target's neighbour at (dy, dx) (0, 0: the target) is in S."""
+        between = np.zeros(chosen.size, dtype=bool)
         for ly, lx in LINE_OFFSETS:
-            between |= occupied[dy + ly, dx + lx] & occupied[dy - ly, dx - lx]
-        unreached = (filtered[index[dy, dx]] > gate.occupied_above) | between
-        return structure | (~seen[dy, dx] & unreached)
+            between |= wide_occupied[dy + ly, dx + lx] & wide_occupied[dy - ly, dx - lx]
+        at = wide_index[dy, dx]
+        unreached = (filtered[at] > gate.occupied_above) | between
+        return (wide_occupied[dy, dx] & kept[at]) | (~wide_seen[dy, dx] & unreached)
 
-    structure = structure_at(0, 0)
+    structure = np.zeros(cells.size, dtype=bool)
     beside = np.zeros(cells.size, dtype=bool)
+    structure[chosen] = structure_at(0, 0)
+    beside_chosen = np.zeros(chosen.size, dtype=bool)
     for dy, dx in NEIGHBOUR_OFFSETS:
-        beside |= structure_at(dy, dx)
+        beside_chosen |= structure_at(dy, dx)
+    beside[chosen] = beside_chosen
     total = np.zeros(cells.size)
     weight = np.zeros(cells.size)
     for a in range(kernel.shape[0]):

@@ -135,6 +135,7 @@ def results_markdown(
     repeats: int,
     seeds: dict[str, list[Any]] | None = None,
     heldout: dict[str, Any] | None = None,
+    heldout_setting: str = "config/real_lidar.yaml",
 ) -> str:
     """The RESULTS part of docs/filtering.md (``seeds``: seed_runs by world; ``heldout``:
     filter_study.held_out_source by recording)."""
@@ -176,7 +177,7 @@ def results_markdown(
             )
         lines += _table(["log", *labels], rows)
     if heldout:
-        lines += heldout_markdown(heldout)
+        lines += heldout_markdown(heldout, heldout_setting)
     for name, runs in (seeds or {}).items():
         lines += seed_markdown(name, runs)
     lines += ["", "Sweep (batch from the same raw maps):", ""]
@@ -198,7 +199,7 @@ def results_markdown(
     return "\n".join(lines) + "\n"
 
 
-def heldout_markdown(heldout: dict[str, Any]) -> list[str]:
+def heldout_markdown(heldout: dict[str, Any], setting: str = "config/real_lidar.yaml") -> list[str]:
     """The held-out part of the results: the online maps of every mode on each recording,
     each mode's verdict against the raw map, and the batch sweep's means."""
     online = {name: source["online"] for name, source in heldout.items()}
@@ -206,7 +207,7 @@ def heldout_markdown(heldout: dict[str, Any]) -> list[str]:
     lines = [
         "",
         "**Held-out beams** (heldout_maps; every 10th scan of each recording kept out of the map, "
-        "config/real_lidar.yaml, paper kernel n_v = 3, σ² = 0.25, online maps): hit, blocked and "
+        f"{setting}, online maps): hit, blocked and "
         "unknown of the trinary map, log-loss and Brier of the scale map. A mode beats the raw map "
         "when its hit rate is ≥ raw and its blocked rate ≤ raw, one of them strictly, and its "
         "log-loss is lower. Recordings where each mode beats raw: "

@@ -219,7 +219,11 @@ def main(argv: list[str] | None = None) -> int:
             for source in shared_sources(args.datasets, args.bags, values, Path(workdir)):
                 heldout[source.name] = held_out_source(source, values)
                 print(f"filter_study: {source.name} held out", file=sys.stderr)
-        results = results_markdown(worlds, logs, args.repeats, seeds, heldout)
+        setting = (
+            f"config/real_lidar.yaml: p_hit {values['p_hit']} / p_miss {values['p_miss']}, "
+            f"{values['kernel_mode']} kernel n_v = {values['kernel_size']}, σ² = {values['sigma2']:g}"
+        )
+        results = results_markdown(worlds, logs, args.repeats, seeds, heldout, setting)
         write_results(args.docs / "filtering.md", results)
         out = figures / "filter_study.json"
         out.write_text(
