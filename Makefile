@@ -50,7 +50,7 @@ figures: $(STAMP)
 real-data: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.real_data
 
-# docs/real_data/sensor_study.md: p_hit / p_miss / clamping chosen by held-out beams (about 15 min).
+# docs/real_data/sensor_study.md: p_hit / p_miss / clamping chosen by held-out beams (about 25 min).
 sensor-model: $(STAMP)
 	$(BIN)/python -m mrf_occupancy_ros.sensor_study
 

@@ -1,9 +1,9 @@
 # Parameters for real 2-D lidars (SICK / Hokuyo class), chosen on held-out beams of the four
 # CARMEN logs of ../shared/datasets and the two robot bags of ../shared/rosbags (README,
 # "Real laser logs"; `make sensor-model`, docs/real_data/sensor_study.md): every 10th scan
-# is kept out of the map and the map is asked about its beams. Of 25 sensor models
+# is kept out of the map and the map is asked about its beams. Of 26 sensor models
 # (p_hit 0.6-0.9 x p_miss 0.1-0.45, some clamped), p_hit 0.8 / p_miss 0.3 unclamped gives
-# the published map the lowest held-out log-loss (0.0507, mean of the six recordings; the
+# the published map the lowest held-out log-loss (0.0507 at sigma2 0.25, mean of the six; the
 # raw map 0.0597, against 0.107 for the former 0.7 / 0.45 chosen by in-sample end points).
 # p_hit, p_miss, max_range and filter_mode differ from the defaults; the rest are the
 # defaults, written out because the results depend on them.

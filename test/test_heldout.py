@@ -106,3 +106,25 @@ def test_a_replay_keeps_every_tenth_scan_out_of_the_map():
     # the map that saw the held-out scans too agrees better with them (it is not held out)
     seen = beam_agreement(whole.mapper.raw_values, whole.mapper.origin, whole.mapper.resolution, beams)
     assert seen.hit_rate >= raw.hit_rate
+
+
+def test_the_sensor_study_ranks_settings_by_the_edge_maps_held_out_log_loss():
+    from mrf_occupancy_ros.heldout_maps import table
+    from mrf_occupancy_ros.sensor_study import GRID, markdown
+
+    def maps(raw: float, edge: float) -> dict[str, dict[str, float]]:
+        row = {
+            "hit_rate": 0.5,
+            "hit_rate_slack": 0.9,
+            "blocked_rate": 0.01,
+            "unknown_rate": 0.0,
+            "brier": 0.1,
+        }
+        return {"raw": row | {"log_loss": raw}, "edge": row | {"log_loss": edge, "hit_rate": 0.6}}
+
+    results = {"a": {"log": maps(0.05, 0.07)}, "b": {"log": maps(0.09, 0.04)}}
+    rows = [line for line in markdown(results, ("edge",)).splitlines() if line.startswith("| ")]
+    assert [row.split(" | ")[0] for row in rows[1:]] == ["| b", "| a"]  # by edge, not raw
+    lines = table({"log": maps(0.05, 0.04)}, ("raw", "edge"))
+    assert lines[2].endswith("|  |") and lines[3].endswith("| yes |")  # edge: hit up, log-loss down
+    assert len(GRID) == 26 and len({setting.label for setting in GRID}) == 26
