@@ -5,7 +5,7 @@
 # (p_hit 0.6-0.9 x p_miss 0.1-0.45, some clamped), p_hit 0.8 / p_miss 0.3 unclamped gives
 # the published map the lowest held-out log-loss (0.0507 at sigma2 0.25, mean of the six; the
 # raw map 0.0597, against 0.107 for the former 0.7 / 0.45 chosen by in-sample end points).
-# p_hit, p_miss, max_range and filter_mode differ from the defaults; the rest are the
+# p_hit, p_miss, max_range, sigma2 and filter_mode differ from the defaults; the rest are the
 # defaults, written out because the results depend on them.
 #   mrf_replay BAG --params config/real_lidar.yaml
 /**:
