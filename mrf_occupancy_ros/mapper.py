@@ -9,9 +9,11 @@ kernel) are applied to the scan's box by FFT instead.
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
 refreshed only where a scan changed them, so publishing is a copy. The filtered values
-show the filter mode's log-odds (filter_modes): F (``linear``) or the ``gated`` map, which
-keeps confident raw obstacles and structures that F would erode; they are refreshed within
-``margin`` (max(r, 1) when gated) of the cells a scan observed.
+show the filter mode's log-odds (filter_modes): F (``linear``), the ``gated`` map, which
+keeps confident raw obstacles and structures that F would erode, or the ``edge`` map (the
+filter with its cliques cut at structures' edges); they are refreshed within ``margin``
+(max(r, 1) unless linear) of the cells a scan observed. The compiled engine is used for the
+modes it implements (cell_update.COMPILED_FILTER_MODES), the numpy reference otherwise.
 """
 
 from __future__ import annotations
@@ -316,6 +318,7 @@ class OnlineMapper:
         names = ("raw", "filtered", "observed", "filtered_known")
         if any(name not in layers or np.shape(layers[name]) != shape for name in names):
             raise ValueError(f"need the layers {', '.join(names)}, each shaped {shape}")
+        previous = (self.grid.box, self.grid.layers)
         self.grid.box = box
         self.grid.layers = {
             name: np.ascontiguousarray(layers[name], dtype=spec.dtype)
@@ -323,15 +326,22 @@ class OnlineMapper:
             else np.full(shape, spec.fill, dtype=spec.dtype)
             for name, spec in LAYERS.items()
         }
-        self._refresh_values(box)
+        observed_box = self._observed_box()
+        try:  # a mode that reads beyond the kernel (edge) needs its margin around the cells
+            if observed_box is not None and self.margin > self.radius:
+                self.grid.ensure(observed_box.dilated(self.margin))
+        except MapCapacityError:
+            self.grid.box, self.grid.layers = previous
+            raise
+        self._refresh_values(self.grid.box)
         self.revision += 1
 
     def published_log_odds(self, box: CellBox | None = None) -> np.ndarray:
         """The log-odds behind ``filtered_values`` over ``box`` (default: the whole map):
-        F in the linear filter mode, the gated map in the gated one (filter_modes)."""
+        F in the linear filter mode, else that mode's map (filter_modes)."""
         grid = self.grid.box
         box = grid if box is None else box
-        wide = box.dilated(1)  # the gate looks at the 8 neighbours; beyond the grid is unobserved
+        wide = box.dilated(self.margin)  # what G depends on (value_radius); beyond the grid: unobserved
         outer = CellBox(
             max(wide.x0, grid.x0), max(wide.y0, grid.y0), min(wide.x1, grid.x1), min(wide.y1, grid.y1)
         )
@@ -342,6 +352,7 @@ class OnlineMapper:
             self.filtered[rows, cols],
             self.observed[rows, cols],
             self.config.gate,
+            kernel=self.kernel,
         )
         return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
 
