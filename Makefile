@@ -45,18 +45,18 @@ test: $(STAMP) lint
 	$(BIN)/python -m pytest
 
 figures: $(STAMP)
-	$(BIN)/python -m mrf_occupancy_ros.report docs
+	$(BIN)/python -m tools.replay_report docs
 
 real-data: $(STAMP)
-	$(BIN)/python -m mrf_occupancy_ros.real_data
+	$(BIN)/python -m tools.real_data
 
 # docs/real_data/sensor_study.md: p_hit / p_miss / clamping chosen by held-out beams (about 25 min).
 sensor-model: $(STAMP)
-	$(BIN)/python -m mrf_occupancy_ros.sensor_study
+	$(BIN)/python -m tools.sensor_study
 
 # docs/filtering.md's results: raw, paper, exact and gated maps on the bags and the real logs.
 filtering: $(STAMP)
-	$(BIN)/python -m mrf_occupancy_ros.filter_study
+	$(BIN)/python -m tools.filter_study
 
 # OctoMap itself (octomap-python), for item 0's ratio; the C reference builds from ../shared/cref.
 bench: $(STAMP)

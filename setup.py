@@ -20,7 +20,7 @@ def share_tree(folder: str) -> list[tuple[str, list[str]]]:
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -40,11 +40,11 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "mrf_mapper = mrf_occupancy_ros.node:main",
-            "mrf_replay = mrf_occupancy_ros.replay:main",
-            "mrf_sim = mrf_occupancy_ros.sim_cli:main",
-            "mrf_import_carmen = mrf_occupancy_ros.carmen_import:main",
-            "mrf_bench = mrf_occupancy_ros.bench:main",
+            "mrf_mapper = mrf_occupancy_ros.ros.node:main",
+            "mrf_replay = mrf_occupancy_ros.bags.replay:main",
+            "mrf_sim = mrf_occupancy_ros.sim.cli:main",
+            "mrf_import_carmen = mrf_occupancy_ros.datasets.carmen_import:main",
+            "mrf_bench = mrf_occupancy_ros.bench.main:main",
         ],
     },
 )

@@ -44,14 +44,14 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.messages import stamp_seconds
-from mrf_occupancy_ros.node import POSE_MESSAGES, MrfMapperNode
-from mrf_occupancy_ros.pipeline import ScanPipeline
-from mrf_occupancy_ros.pose_sync import ScanSynchronizer, TopicPoses, interpolate
-from mrf_occupancy_ros.scan import LaserScan as CoreScan
-from mrf_occupancy_ros.scan import Pose2D
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.scan import LaserScan as CoreScan
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.ingest.messages import stamp_seconds
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
+from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses, interpolate
+from mrf_occupancy_ros.ros.node import POSE_MESSAGES, MrfMapperNode
 
 NODE_DOMAIN_IDS = range(40, 70)
 _free_domain_ids = iter(NODE_DOMAIN_IDS)

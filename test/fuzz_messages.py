@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 from hypothesis import strategies as st
 
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.pipeline import ScanPipeline
-from mrf_occupancy_ros.scan import LaserScan as Scan  # stamps are chosen when sent
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.scan import LaserScan as Scan  # stamps are chosen when sent
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 
 GRID_NS = 50_000_000
 """Valid messages are stamped on a 50 ms grid; odd stamps are never on it."""

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.ndimage
 
-from mrf_occupancy_ros.batch_solver import posterior_system, solve_map
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.kernel import exact_kernel, kernel_radius
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.core.kernel import exact_kernel, kernel_radius
+from tools.batch_solver import posterior_system, solve_map
 
 SIGMA2 = 0.25
 

@@ -11,9 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros import bench, bench_core, bench_native
-from mrf_occupancy_ros.bench_live import cpu_seconds
-from mrf_occupancy_ros.bench_scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
+from mrf_occupancy_ros.bench import core as bench_core
+from mrf_occupancy_ros.bench import main as bench
+from mrf_occupancy_ros.bench import native as bench_native
+from mrf_occupancy_ros.bench.live import cpu_seconds
+from mrf_occupancy_ros.bench.scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
 
 ROOT = Path(__file__).resolve().parent.parent
 

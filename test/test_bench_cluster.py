@@ -1,10 +1,11 @@
 """mrf_bench item 7 (bench_cluster): its table rows and options. The item itself starts two
 Dask clusters and maps 8 bags, so it runs in the benchmark only (`make bench`, or
-`python -m mrf_occupancy_ros.bench_cluster`); speed is never asserted here."""
+`python -m mrf_occupancy_ros.bench.cluster`); speed is never asserted here."""
 
 import pytest
 
-from mrf_occupancy_ros import bench, bench_cluster
+from mrf_occupancy_ros.bench import cluster as bench_cluster
+from mrf_occupancy_ros.bench import main as bench
 
 RESULT = {
     "bags": 8,

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mrf_occupancy_ros.bag_io import read_messages
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_plan import plan_bag
-from mrf_occupancy_ros.carmen_import import main
-from mrf_occupancy_ros.messages import header_stamp, pose_from_msg
-from mrf_occupancy_ros.params import load_params_file
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
+from mrf_occupancy_ros.bags.reader import read_messages
+from mrf_occupancy_ros.datasets.carmen_import import main
+from mrf_occupancy_ros.files.params import load_params_file
+from mrf_occupancy_ros.ingest.messages import header_stamp, pose_from_msg
 
 ROOT = Path(__file__).resolve().parent.parent
 ROOM = 4.0  # the synthetic laser stands at the centre of a square room this wide (m)
@@ -79,13 +79,13 @@ def test_imported_bag_replays_into_the_room(tmp_path: Path) -> None:
     assert main([str(log), str(bag), "--storage", "sqlite3"]) == 0
     out = tmp_path / "out"
     result = subprocess.run(
-        [sys.executable, "-m", "mrf_occupancy_ros.replay", str(bag), "--out", str(out)],
+        [sys.executable, "-m", "mrf_occupancy_ros.bags.replay", str(bag), "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert result.returncode == 0, result.stderr
-    from mrf_occupancy_ros.map_io import read_map
+    from mrf_occupancy_ros.files.map_io import read_map
 
     raw = read_map(out / "map_raw.yaml")
     occupied = np.argwhere(raw.values == 100)
@@ -100,7 +100,7 @@ def test_not_a_log_exits_2_with_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "notes.txt"
     bad.write_text("just some text\nand more\n")
     result = subprocess.run(
-        [sys.executable, "-m", "mrf_occupancy_ros.carmen_import", str(bad), str(tmp_path / "bag")],
+        [sys.executable, "-m", "mrf_occupancy_ros.datasets.carmen_import", str(bad), str(tmp_path / "bag")],
         capture_output=True,
         text=True,
         timeout=60,
@@ -171,7 +171,7 @@ def test_a_bag_named_dot_bag_is_written_and_replayed_as_rosbag2(tmp_path: Path) 
         [
             sys.executable,
             "-m",
-            "mrf_occupancy_ros.replay",
+            "mrf_occupancy_ros.bags.replay",
             str(tmp_path / "intel.bag"),
             "--out",
             str(tmp_path / "out"),
@@ -223,7 +223,7 @@ def test_no_line_of_garbage_makes_the_importer_print_a_traceback(tmp_path: Path)
     log = tmp_path / "garbage.log"
     log.write_text("\n".join(lines) + "\n")
     result = subprocess.run(
-        [sys.executable, "-m", "mrf_occupancy_ros.carmen_import", str(log), str(tmp_path / "bag")],
+        [sys.executable, "-m", "mrf_occupancy_ros.datasets.carmen_import", str(log), str(tmp_path / "bag")],
         capture_output=True,
         text=True,
         timeout=120,

@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 from distributed import Client
 
-from mrf_occupancy_ros import replay
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_plan import plan_bag
-from mrf_occupancy_ros.cluster import local_cluster
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.replay import main
-from mrf_occupancy_ros.sim_cli import simulate
+from mrf_occupancy_ros.bags import replay
+from mrf_occupancy_ros.bags.cluster import local_cluster
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
+from mrf_occupancy_ros.bags.replay import main
+from mrf_occupancy_ros.files.params import load_params_file
+from mrf_occupancy_ros.sim.cli import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR = ROOT / "bags" / "corridor"
@@ -161,7 +161,7 @@ def test_with_clamping_the_bags_map_in_order_here_without_the_cluster(bags):
 def test_with_one_job_dask_is_never_imported(tmp_path):
     probe = (
         "import sys\n"
-        "from mrf_occupancy_ros.replay import main\n"
+        "from mrf_occupancy_ros.bags.replay import main\n"
         f"assert main([{str(CORRIDOR)!r}, '--out', {str(tmp_path)!r}, '--no-progress']) == 0\n"
         "print(sorted(m for m in ('dask', 'distributed') if m in sys.modules))\n"
     )

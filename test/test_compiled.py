@@ -13,11 +13,11 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from mrf_occupancy_ros import compiled
-from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
-from mrf_occupancy_ros.raycast import traverse
-from mrf_occupancy_ros.scan import LaserScan, Pose2D
-from mrf_occupancy_ros.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
+from mrf_occupancy_ros.core import compiled
+from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.raycast import traverse
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba is not installed")
 
@@ -169,7 +169,7 @@ def test_the_kernels_also_run_as_plain_python():
     intrinsics have plain-Python twins, and the maps are the compiled ones."""
     script = (
         "import hashlib, sys; sys.path.insert(0, sys.argv[1]); import test_compiled as t\n"
-        "from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper\n"
+        "from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper\n"
         "mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=t.FilterConfig(filter_mode='gated')))\n"
         "for scan, pose in t.hokuyo_like(3, 3, True): mapper.insert_scan(scan, pose)\n"
         "print(hashlib.sha256(b''.join(a.tobytes() for a in mapper.grid.layers.values())).hexdigest())\n"

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.conversions import (
+from mrf_occupancy_ros.core.conversions import (
     UNKNOWN,
     log_odds,
     occupancy_values,

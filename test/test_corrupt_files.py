@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from mrf_occupancy_ros.replay import main
-from mrf_occupancy_ros.sim_cli import simulate
+from mrf_occupancy_ros.bags.replay import main
+from mrf_occupancy_ros.sim.cli import simulate
 
 CORRIDOR = Path(__file__).resolve().parent.parent / "bags" / "corridor"
 
@@ -82,13 +82,20 @@ def test_a_damaged_sqlite3_bag(
 
 
 def test_the_module_exits_2_with_one_line(tmp_path: Path, sqlite_bag: Path) -> None:
-    """``python -m mrf_occupancy_ros.replay`` as a process, on both kinds of damage."""
+    """``python -m mrf_occupancy_ros.bags.replay`` as a process, on both kinds of damage."""
     bags = [
         damaged_bag(tmp_path / "mcap", CORRIDOR, "corridor.mcap", cut_in_half) / "corridor.mcap",
         damaged_bag(tmp_path / "sqlite", sqlite_bag, "corridor.db3", drop_messages_table),
     ]
     for bag in bags:
-        command = [sys.executable, "-m", "mrf_occupancy_ros.replay", str(bag), "--out", str(tmp_path / "out")]
+        command = [
+            sys.executable,
+            "-m",
+            "mrf_occupancy_ros.bags.replay",
+            str(bag),
+            "--out",
+            str(tmp_path / "out"),
+        ]
         result = subprocess.run(command, capture_output=True, text=True, timeout=60)
         assert result.returncode == 2, result.stderr
         (line,) = result.stderr.splitlines()

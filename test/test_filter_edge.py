@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from test_compiled import hokuyo_like
 
-from mrf_occupancy_ros import cell_update, compiled
-from mrf_occupancy_ros.conversions import log_odds, occupancy_values
-from mrf_occupancy_ros.filter_modes import gate_thresholds, published_log_odds
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.heldout_maps import wins
-from mrf_occupancy_ros.kernel import mrf_kernel
-from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core import cell_update, compiled
+from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
+from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.core.kernel import mrf_kernel
+from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from tools.heldout_maps import wins
 
 GATE = gate_thresholds(0.65, log_odds(0.9))
 T_OCC, FLOOR = GATE.occupied_above, GATE.kept_floor

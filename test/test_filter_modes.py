@@ -10,17 +10,17 @@ import pytest
 from test_compiled import hokuyo_like
 from test_map_io import parse_png
 
-from mrf_occupancy_ros.conversions import log_odds, occupancy_values
-from mrf_occupancy_ros.figures import side_by_side
-from mrf_occupancy_ros.filter_modes import gate_thresholds, published_log_odds, validate_filter_mode
-from mrf_occupancy_ros.filter_report import BEGIN, END, modes_figure, seed_markdown, targets, write_results
-from mrf_occupancy_ros.filter_study import seed_runs, simulated_world
-from mrf_occupancy_ros.filter_variants import GATED, HEADLINE, NO_LINE_TEST, PAPER
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.kernel import mrf_kernel
-from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
-from mrf_occupancy_ros.metrics import truth_values
-from mrf_occupancy_ros.worlds import World
+from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
+from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds, validate_filter_mode
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.core.kernel import mrf_kernel
+from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.evaluation.metrics import truth_values
+from mrf_occupancy_ros.evaluation.truth import World
+from mrf_occupancy_ros.files.figures import side_by_side
+from tools.filter_report import BEGIN, END, modes_figure, seed_markdown, targets, write_results
+from tools.filter_study import seed_runs, simulated_world
+from tools.filter_variants import GATED, HEADLINE, NO_LINE_TEST, PAPER
 
 GATE = gate_thresholds(0.65, log_odds(0.9))
 T_OCC, FLOOR = GATE.occupied_above, GATE.kept_floor

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.frame_tree import (
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.ingest.frame_tree import (
     NO_TRANSFORM,
     NOT_CONNECTED,
     NOT_LEVEL,
@@ -17,7 +18,6 @@ from mrf_occupancy_ros.frame_tree import (
     Rigid,
     planar,
 )
-from mrf_occupancy_ros.scan import Pose2D
 
 
 def about_z(yaw: float, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Rigid:

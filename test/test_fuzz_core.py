@@ -38,11 +38,11 @@ from fuzz_messages import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.conversions import occupancy_values
-from mrf_occupancy_ros.filter_modes import FILTER_MODES
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.pipeline import FUTURE_POSE, ScanPipeline, pipeline_from_params
+from mrf_occupancy_ros.core.conversions import occupancy_values
+from mrf_occupancy_ros.core.filter_modes import FILTER_MODES
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.ingest.pipeline import FUTURE_POSE, ScanPipeline, pipeline_from_params
 
 SCALE = float(os.environ.get("MRF_FUZZ_SCALE", "1"))
 STREAMS = round(180 * SCALE)  # about 11,000 messages; the count varies with test order

@@ -40,10 +40,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.node import MrfMapperNode
-from mrf_occupancy_ros.pipeline import ScanPipeline, pipeline_from_params
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline, pipeline_from_params
+from mrf_occupancy_ros.ros.node import MrfMapperNode
 
 pytestmark = pytest.mark.dds
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.grid import CellBox, GrowingGrid, Layer, MapCapacityError
-from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected
+from mrf_occupancy_ros.core.grid import CellBox, GrowingGrid, Layer, MapCapacityError
+from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+from mrf_occupancy_ros.core.scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected
 
 RESOLUTION = 0.25  # exact in binary, so world <-> cell arithmetic below is exact
 LAYERS = {"log_odds": Layer(np.float32, 0.0), "known": Layer(np.bool_, False), "values": Layer(np.int8, -1)}

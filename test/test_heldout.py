@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_plan import plan_bag
-from mrf_occupancy_ros.heldout import HeldOutScan, beam_agreement, held_out_beams
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.evaluation.heldout import HeldOutScan, beam_agreement, held_out_beams
+from mrf_occupancy_ros.files.params import load_params_file
 
 RESOLUTION = 0.1
 ROOT = Path(__file__).resolve().parent.parent
@@ -109,8 +109,8 @@ def test_a_replay_keeps_every_tenth_scan_out_of_the_map():
 
 
 def test_the_sensor_study_ranks_settings_by_the_edge_maps_held_out_log_loss():
-    from mrf_occupancy_ros.heldout_maps import table
-    from mrf_occupancy_ros.sensor_study import GRID, markdown
+    from tools.heldout_maps import table
+    from tools.sensor_study import GRID, markdown
 
     def maps(raw: float, edge: float) -> dict[str, dict[str, float]]:
         row = {

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.kernel import exact_kernel, kernel_radius, make_kernel, mrf_kernel, window_mass
+from mrf_occupancy_ros.core.kernel import exact_kernel, kernel_radius, make_kernel, mrf_kernel, window_mass
 
 PAPER_5X5 = np.array(
     [

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mrf_occupancy_ros import map_io
-from mrf_occupancy_ros.map_io import (
+from mrf_occupancy_ros.files import map_io
+from mrf_occupancy_ros.files.map_io import (
     MapFileError,
     occupancy_to_pixels,
     pixels_to_occupancy,

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import scipy.ndimage
 
-from mrf_occupancy_ros.conversions import occupancy_values
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.grid import CellBox
-from mrf_occupancy_ros.kernel import exact_kernel, mrf_kernel
-from mrf_occupancy_ros.mapper import LAYERS, FilterConfig, MapperConfig, OnlineMapper, OutputConfig
-from mrf_occupancy_ros.scan import LaserScan, Pose2D
-from mrf_occupancy_ros.sensor_model import SensorModel, beam_ends, rasterize
+from mrf_occupancy_ros.core.conversions import occupancy_values
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.core.grid import CellBox
+from mrf_occupancy_ros.core.kernel import exact_kernel, mrf_kernel
+from mrf_occupancy_ros.core.mapper import LAYERS, FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize
 
 RESOLUTION = 0.1
 SENSOR = SensorModel(clear_on_no_return=True, no_return_range=4.5)

@@ -7,7 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.messages import (
+from mrf_occupancy_ros.core.scan import BAD_POSE, ScanRejected, validate_scan
+from mrf_occupancy_ros.ingest.messages import (
     WRONG_FRAME,
     ZERO_STAMP,
     check_frame,
@@ -17,7 +18,6 @@ from mrf_occupancy_ros.messages import (
     stamp_seconds,
     yaw_from_quaternion,
 )
-from mrf_occupancy_ros.scan import BAD_POSE, ScanRejected, validate_scan
 
 
 def header(sec=12, nanosec=500_000_000, frame_id="map"):

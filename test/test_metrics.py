@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.metrics import ScanView, align, map_metrics, truth_from_grid, visibility
-from mrf_occupancy_ros.scan import Pose2D
-from mrf_occupancy_ros.worlds import World
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.evaluation.metrics import ScanView, align, map_metrics, visibility
+from mrf_occupancy_ros.evaluation.truth import World, truth_from_grid
 
 
 def box_world() -> World:

@@ -42,12 +42,12 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import SetBool, Trigger
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.map_io import occupancy_to_pixels, read_map, read_pgm
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.messages import POSE_TYPES
-from mrf_occupancy_ros.node import WARN_THROTTLE
-from mrf_occupancy_ros.scan import Pose2D
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.files.map_io import occupancy_to_pixels, read_map, read_pgm
+from mrf_occupancy_ros.ingest.messages import POSE_TYPES
+from mrf_occupancy_ros.ros.node import WARN_THROTTLE
 
 pytestmark = pytest.mark.dds
 

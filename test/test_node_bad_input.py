@@ -27,7 +27,7 @@ from dds_helpers import (
 )
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from mrf_occupancy_ros.scan import Pose2D
+from mrf_occupancy_ros.core.scan import Pose2D
 
 pytestmark = pytest.mark.dds
 

@@ -33,11 +33,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSReliabilityPolicy
 from tf2_msgs.msg import TFMessage
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.conversions import occupancy_values
-from mrf_occupancy_ros.kernel import exact_kernel, mrf_kernel
-from mrf_occupancy_ros.params import PARAMETERS, load_params_file
-from mrf_occupancy_ros.scan import Pose2D
+from mrf_occupancy_ros.core.conversions import occupancy_values
+from mrf_occupancy_ros.core.kernel import exact_kernel, mrf_kernel
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.files.params import PARAMETERS, load_params_file
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 SHIPPED = [CONFIG / "mrf_mapper.yaml", CONFIG / "paper.yaml"]

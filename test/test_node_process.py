@@ -34,7 +34,7 @@ from geometry_msgs.msg import PoseStamped
 from installed import INSTALL_DIRS, installed_script
 from sensor_msgs.msg import LaserScan
 
-from mrf_occupancy_ros.map_io import occupancy_to_pixels, read_map, read_pgm
+from mrf_occupancy_ros.files.map_io import occupancy_to_pixels, read_map, read_pgm
 
 pytestmark = pytest.mark.dds
 

@@ -38,12 +38,12 @@ from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
 from test_node_process import EXECUTABLE, diagnostics_value, mapper_process, params_file, wait_exit
 
-from mrf_occupancy_ros import params
-from mrf_occupancy_ros.bag_io import BagReader
-from mrf_occupancy_ros.map_io import write_map
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.node import MrfMapperNode, StartupError
-from mrf_occupancy_ros.state import load_state, save_state
+from mrf_occupancy_ros.bags.reader import BagReader
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.files import params
+from mrf_occupancy_ros.files.map_io import write_map
+from mrf_occupancy_ros.files.state import load_state, save_state
+from mrf_occupancy_ros.ros.node import MrfMapperNode, StartupError
 
 pytestmark = pytest.mark.dds
 

@@ -59,13 +59,13 @@ third-party module the code imports."""
 def console_scripts() -> list[str]:
     """Executable names declared in setup.py."""
     text = (REPO / "setup.py").read_text()
-    return re.findall(r'"(\w+) = mrf_occupancy_ros\.\w+:main"', text)
+    return re.findall(r'"(\w+) = mrf_occupancy_ros\.[\w.]+:main"', text)
 
 
 def third_party_imports() -> dict[str, set[str]]:
     """Top-level modules imported anywhere in the package, launch files and tests that are
     neither the standard library nor ours, each with the folders that import it."""
-    local = {PACKAGE} | {path.stem for path in (REPO / "test").glob("*.py")}
+    local = {PACKAGE, "tools"} | {path.stem for path in (REPO / "test").glob("*.py")}
     found: dict[str, set[str]] = {}
     for folder in (PACKAGE, "launch", "test"):
         for path in (REPO / folder).rglob("*.py"):

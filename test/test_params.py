@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from mrf_occupancy_ros.mapper import FilterConfig, OnlineMapper, OutputConfig
-from mrf_occupancy_ros.messages import POSE_TYPES
-from mrf_occupancy_ros.params import (
+from mrf_occupancy_ros.core.mapper import FilterConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.files.params import (
     FILTER_PARAMETERS,
     NODE_NAME,
     OUTPUT_PARAMETERS,
@@ -20,7 +20,7 @@ from mrf_occupancy_ros.params import (
     mapper_config,
     output_config,
 )
-from mrf_occupancy_ros.scan import Pose2D
+from mrf_occupancy_ros.ingest.messages import POSE_TYPES
 
 
 def test_every_default_passes_its_own_check_and_is_described():

@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 from namespace_messages import pose_msg, scan_msg
 
-from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.pipeline import ScanPipeline
-from mrf_occupancy_ros.pose_sync import ScanSynchronizer, TopicPoses
-from mrf_occupancy_ros.scan import (
+from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+from mrf_occupancy_ros.core.scan import (
     BAD_ANGLES,
     BAD_INCREMENT,
     BAD_POSE,
@@ -23,6 +21,8 @@ from mrf_occupancy_ros.scan import (
     validate_pose,
     validate_scan,
 )
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
+from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses
 
 RESOLUTION = 0.1
 

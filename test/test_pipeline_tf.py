@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from namespace_messages import scan_msg, stamp, tf_msg, transform
 
-from mrf_occupancy_ros.frame_tree import NO_TRANSFORM, NOT_CONNECTED, FrameTree
-from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.messages import BAD_TRANSFORM, ZERO_STAMP
-from mrf_occupancy_ros.pipeline import FUTURE_TRANSFORM, NOT_TOPIC_POSES, TF_LOOP, ScanPipeline
-from mrf_occupancy_ros.pose_sync import ScanSynchronizer, TfPoses
+from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+from mrf_occupancy_ros.ingest.frame_tree import NO_TRANSFORM, NOT_CONNECTED, FrameTree
+from mrf_occupancy_ros.ingest.messages import BAD_TRANSFORM, ZERO_STAMP
+from mrf_occupancy_ros.ingest.pipeline import FUTURE_TRANSFORM, NOT_TOPIC_POSES, TF_LOOP, ScanPipeline
+from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TfPoses
 
 RESOLUTION = 0.1
 

@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from mrf_occupancy_ros.pose_sync import (
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.ingest.pose_sync import (
     NO_POSE,
     QUEUE_FULL,
     TOO_OLD,
@@ -16,7 +17,6 @@ from mrf_occupancy_ros.pose_sync import (
     interpolate,
     wrap_angle,
 )
-from mrf_occupancy_ros.scan import Pose2D
 
 
 def approx_pose(pose: Pose2D, x: float, y: float, yaw: float, abs_tol: float = 1e-12) -> bool:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from mrf_occupancy_ros.raycast import ray_lengths, traverse
+from mrf_occupancy_ros.core.raycast import ray_lengths, traverse
 
 Point = tuple[float, float]
 

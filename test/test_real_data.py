@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from mrf_occupancy_ros.heldout_maps import log_source, scores, split_map, wins
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, evaluate
+from mrf_occupancy_ros.files.params import load_params_file
+from tools.heldout_maps import log_source, scores, split_map, wins
+from tools.real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, evaluate
 
 # dataset: (endpoints on occupied raw, filtered), (occupied cells raw, filtered), (free share raw, filtered)
 MEASURED = {

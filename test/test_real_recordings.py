@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from mrf_occupancy_ros.bag_plan import PlanOptions, plan_bag
-from mrf_occupancy_ros.carmen_import import main as import_carmen
-from mrf_occupancy_ros.replay import main as replay
+from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
+from mrf_occupancy_ros.bags.replay import main as replay
+from mrf_occupancy_ros.datasets.carmen_import import main as import_carmen
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 OKAZAKI = SHARED / "rosbags" / "okazaki-urg-2018-may9-before1" / "before1.bag"

@@ -13,15 +13,15 @@ import yaml
 from installed import installed_script
 from mcap.reader import make_reader
 
-from mrf_occupancy_ros.bag_io import BagReader
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_messages import grid_values
-from mrf_occupancy_ros.bag_plan import plan_bag
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.map_io import read_pgm
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.replay import Progress, bundled_bag, main, package_share
-from mrf_occupancy_ros.sim_cli import simulate
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
+from mrf_occupancy_ros.bags.reader import BagReader
+from mrf_occupancy_ros.bags.replay import Progress, bundled_bag, main, package_share
+from mrf_occupancy_ros.bags.typestore import grid_values
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.files.map_io import read_pgm
+from mrf_occupancy_ros.files.params import load_params_file
+from mrf_occupancy_ros.sim.cli import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR = ROOT / "bags" / "corridor"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mrf_occupancy_ros.bag_writer import BagWriter
+from mrf_occupancy_ros.bags.writer import BagWriter
 
 NS = 1_000_000_000
 
@@ -30,7 +30,7 @@ def odometry_bag(path: Path) -> Path:
 
 def replay(bag: Path, out: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "mrf_occupancy_ros.replay", str(bag), "--out", str(out), "--no-progress"],
+        [sys.executable, "-m", "mrf_occupancy_ros.bags.replay", str(bag), "--out", str(out), "--no-progress"],
         capture_output=True,
         text=True,
         timeout=120,

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 from installed import installed_script
 
-from mrf_occupancy_ros.bag_io import BagReader
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_messages import grid_values
-from mrf_occupancy_ros.bag_plan import plan_bag
-from mrf_occupancy_ros.map_io import read_map
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.replay import main
-from mrf_occupancy_ros.sim_cli import Shape, simulate
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
+from mrf_occupancy_ros.bags.reader import BagReader
+from mrf_occupancy_ros.bags.replay import main
+from mrf_occupancy_ros.bags.typestore import grid_values
+from mrf_occupancy_ros.files.map_io import read_map
+from mrf_occupancy_ros.files.params import load_params_file
+from mrf_occupancy_ros.sim.cli import Shape, simulate
 
 pytestmark = pytest.mark.dds
 

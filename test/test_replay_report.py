@@ -1,11 +1,11 @@
-"""python -m mrf_occupancy_ros.report: docs/replay.md and its figures, from one command."""
+"""python -m tools.replay_report: docs/replay.md and its figures, from one command."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from mrf_occupancy_ros.report import main
+from tools.replay_report import main
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

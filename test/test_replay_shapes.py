@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.bag_mapping import map_bags
-from mrf_occupancy_ros.bag_plan import PlanOptions, ReplayError, plan_bag
-from mrf_occupancy_ros.bag_writer import BagWriter
-from mrf_occupancy_ros.mapper import OnlineMapper
-from mrf_occupancy_ros.params import load_params_file
-from mrf_occupancy_ros.replay import main
-from mrf_occupancy_ros.sim_cli import Shape, simulate
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import PlanOptions, ReplayError, plan_bag
+from mrf_occupancy_ros.bags.replay import main
+from mrf_occupancy_ros.bags.writer import BagWriter
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.files.params import load_params_file
+from mrf_occupancy_ros.sim.cli import Shape, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 VALUES = load_params_file(ROOT / "bags" / "corridor_params.yaml")
@@ -163,7 +163,7 @@ def test_a_folder_of_ros1_bags_is_one_recording(tmp_path):
 
 
 def _halves(bag: Path, tmp_path: Path) -> list[Path]:
-    from mrf_occupancy_ros.bag_io import BagReader
+    from mrf_occupancy_ros.bags.reader import BagReader
 
     with BagReader(bag) as reader:
         records = list(reader.raw_messages())

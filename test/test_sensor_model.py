@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.scan import LaserScan, Pose2D
-from mrf_occupancy_ros.sensor_model import SensorModel, beam_ends, rasterize
+from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize
 
 L_OCC = math.log(0.9 / 0.1)  # natural log; the paper's 3.17 is the same p in base 2
 L_FREE = math.log(0.1 / 0.9)

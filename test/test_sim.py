@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 import yaml
 
-from mrf_occupancy_ros.bag_io import BagReader, read_messages
-from mrf_occupancy_ros.bag_messages import grid_values
-from mrf_occupancy_ros.lidar_sim import CORRIDOR_LIDAR, OFFICE_LIDAR, cast_rays, measure, true_ranges
-from mrf_occupancy_ros.messages import header_stamp
-from mrf_occupancy_ros.sim_cli import SCENARIOS, main, simulate
-from mrf_occupancy_ros.worlds import corridor, minimum_clearance, office
+from mrf_occupancy_ros.bags.reader import BagReader, read_messages
+from mrf_occupancy_ros.bags.typestore import grid_values
+from mrf_occupancy_ros.evaluation.truth import cast_rays
+from mrf_occupancy_ros.ingest.messages import header_stamp
+from mrf_occupancy_ros.sim.cli import SCENARIOS, main, simulate
+from mrf_occupancy_ros.sim.lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, measure, true_ranges
+from mrf_occupancy_ros.sim.worlds import corridor, minimum_clearance, office
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"
 MAX_BUNDLED_BYTES = 2 * 1024 * 1024
@@ -224,7 +225,7 @@ def test_cli_writes_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
     assert main(["corridor", str(tmp_path / "bag")]) == 2
     assert capsys.readouterr().err.strip() == f"mrf_sim: {tmp_path / 'bag'} exists already; not overwriting"
     run = subprocess.run(
-        [sys.executable, "-m", "mrf_occupancy_ros.sim_cli", "nowhere", str(tmp_path / "x")],
+        [sys.executable, "-m", "mrf_occupancy_ros.sim.cli", "nowhere", str(tmp_path / "x")],
         capture_output=True,
         text=True,
         check=False,

@@ -26,10 +26,10 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 from test_node_process import mapper_process, params_file, wait_exit
 
-from mrf_occupancy_ros.lidar_sim import Lidar, measure
-from mrf_occupancy_ros.mapper import MapperConfig
-from mrf_occupancy_ros.state import load_state
-from mrf_occupancy_ros.worlds import office
+from mrf_occupancy_ros.core.mapper import MapperConfig
+from mrf_occupancy_ros.files.state import load_state
+from mrf_occupancy_ros.sim.lidar import Lidar, measure
+from mrf_occupancy_ros.sim.worlds import office
 
 pytestmark = [pytest.mark.soak, pytest.mark.dds]
 

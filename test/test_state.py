@@ -19,21 +19,14 @@ import numpy as np
 import pytest
 from dds_helpers import drive, snapshot
 
-from mrf_occupancy_ros.filtering import filter_map
-from mrf_occupancy_ros.grid import CellBox
-from mrf_occupancy_ros.kernel import mrf_kernel
-from mrf_occupancy_ros.map_io import write_map
-from mrf_occupancy_ros.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
-from mrf_occupancy_ros.scan import Pose2D
-from mrf_occupancy_ros.sensor_model import SensorModel
-from mrf_occupancy_ros.state import (
-    FORMAT_VERSION,
-    MAGIC,
-    PREFIX,
-    StateError,
-    load_state,
-    save_state,
-)
+from mrf_occupancy_ros.core.filtering import filter_map
+from mrf_occupancy_ros.core.grid import CellBox
+from mrf_occupancy_ros.core.kernel import mrf_kernel
+from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.core.sensor_model import SensorModel
+from mrf_occupancy_ros.files.map_io import write_map
+from mrf_occupancy_ros.files.state import FORMAT_VERSION, MAGIC, PREFIX, StateError, load_state, save_state
 
 CONFIG = MapperConfig(resolution=0.1)
 CONFIGS = {
@@ -284,9 +277,9 @@ KILLED_SAVER = textwrap.dedent(
     """
     import sys
     import numpy as np
-    from mrf_occupancy_ros.grid import CellBox
-    from mrf_occupancy_ros.mapper import MapperConfig, OnlineMapper
-    from mrf_occupancy_ros.state import save_state
+    from mrf_occupancy_ros.core.grid import CellBox
+    from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+    from mrf_occupancy_ros.files.state import save_state
 
     mapper = OnlineMapper(MapperConfig(resolution=0.1, max_cells=10**7))
     shape = (1200, 1500)

@@ -1,0 +1,104 @@
+"""What ``mrf_replay`` writes: map files, the side-by-side figure, metrics and summary.json.
+
+Files in the output folder: ``map_raw.pgm/.yaml`` and ``map_filtered.pgm/.yaml``
+(map_server format), ``maps.png`` (raw beside filtered, with a scale bar) and
+``summary.json``; ``maps.mcap`` is written while mapping (bag_mapping.MapTimeline).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.conversions import probability
+from ..evaluation.metrics import ScanView, align, map_metrics, visibility
+from ..evaluation.truth import World
+from ..files.figures import write_side_by_side
+from ..files.map_io import write_map_pair
+from ..files.params import Value
+
+
+@dataclass(frozen=True)
+class FinalMaps:
+    """Both maps as OccupancyGrid values (row 0 = lowest y) on one lattice, with the
+    log-odds behind them when known (offline) or None (maps received from the node)."""
+
+    raw_values: np.ndarray
+    filtered_values: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    raw_log_odds: np.ndarray | None = None
+    filtered_log_odds: np.ndarray | None = None
+
+    def probabilities(self, layer: str) -> np.ndarray:
+        """Occupancy probability of each cell: from the log-odds, else from the values
+        (value / 100, unknown 0.5)."""
+        log_odds = self.raw_log_odds if layer == "raw" else self.filtered_log_odds
+        if log_odds is not None:
+            return probability(log_odds)
+        values = self.raw_values if layer == "raw" else self.filtered_values
+        return np.where(values >= 0, values / 100.0, 0.5)
+
+
+def compute_metrics(maps: FinalMaps, truth: World, views: list[ScanView]) -> dict[str, Any]:
+    """Metrics of the raw and the filtered map; raises ValueError if the grids differ."""
+    seen = visibility(truth, views)
+    result: dict[str, Any] = {}
+    for layer, values in (("raw", maps.raw_values), ("filtered", maps.filtered_values)):
+        aligned_values = align(values, maps.origin, maps.resolution, truth, -1)
+        aligned_p = align(maps.probabilities(layer), maps.origin, maps.resolution, truth, 0.5)
+        result[layer] = map_metrics(aligned_values, aligned_p, truth, seen).as_dict()
+    result["probability_from"] = "log-odds" if maps.raw_log_odds is not None else "OccupancyGrid values"
+    return result
+
+
+def write_map_files(out: Path, maps: FinalMaps, values: dict[str, Value]) -> list[Path]:
+    """map_raw / map_filtered PGM + YAML (trinary, whatever output_mode: what map_server
+    loads with unknown cells kept unknown) and maps.png; returns the files written."""
+    written = write_map_pair(
+        out,
+        maps.raw_values,
+        maps.filtered_values,
+        maps.resolution,
+        maps.origin,
+        float(values["occupied_thresh"]),
+        float(values["free_thresh"]),
+        raw_stem="map_raw",
+        filtered_stem="map_filtered",
+    )
+    figure = out / "maps.png"
+    layers = [maps.raw_values, maps.filtered_values]
+    write_side_by_side(figure, layers, ["raw", "filtered"], maps.resolution, str(values["output_mode"]))
+    return [*written, figure]
+
+
+def map_summary(maps: FinalMaps) -> dict[str, Any]:
+    rows, cols = maps.raw_values.shape
+    return {
+        "rows": rows,
+        "cols": cols,
+        "cells": rows * cols,
+        "resolution": maps.resolution,
+        "origin": [round(maps.origin[0], 9), round(maps.origin[1], 9)],
+        "known_cells_raw": int(np.count_nonzero(maps.raw_values >= 0)),
+        "known_cells_filtered": int(np.count_nonzero(maps.filtered_values >= 0)),
+    }
+
+
+def counts(counters: list[Counter[str]]) -> dict[str, int]:
+    """Counters summed, as a plain sorted dict."""
+    total: Counter[str] = Counter()
+    for counter in counters:
+        total.update(counter)
+    return dict(sorted(total.items()))
+
+
+def write_summary(out: Path, summary: dict[str, Any]) -> Path:
+    path = out / "summary.json"
+    path.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    return path

@@ -1,0 +1,353 @@
+"""``mrf_replay``: map recorded bags with the node's own code, and write the maps.
+
+    mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T ...] [--pose-topic T]
+               [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]]
+               [--jobs N | --scheduler ADDRESS] [--live [--rate R] [--namespace NS]]
+
+BAG is a rosbag2 directory, an .mcap or .db3 file, a ROS 1 .bag file or a folder of them.
+What to map is detected (bag_plan) unless given, and said in one line per bag. With no
+BAG, the bundled corridor bag (the paper's experiment) is replayed with its parameters.
+Offline (the default), scans and poses go through pipeline.ScanPipeline with bag time as
+the clock; with ``--live`` the installed ``mrf_mapper`` node maps them over DDS instead
+(live_replay). ``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
+``--scheduler ADDRESS`` on a running Dask cluster (cluster.py); the merged map is the
+serial one bit for bit. Outputs go to DIR (default ./mrf_output): see replay_outputs.
+Errors are one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from ..core import engine
+from ..core.grid import MapCapacityError
+from ..files.params import ParamsError, Value, defaults, load_params_file, mapper_config
+from .mapping import BagRun, MappingResult, map_bags
+from .outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
+from .plan import PlanOptions, ReplayError, plan_bag
+from .reader import BagError
+
+PACKAGE = "mrf_occupancy_ros"
+DEFAULT_BAG = "corridor"
+SOURCE_ROOT = Path(__file__).resolve().parents[2]
+"""The source checkout this module runs from (if it is one: it has package.xml)."""
+
+
+def package_share(*parts: str, source_root: Path = SOURCE_ROOT) -> Path | None:
+    """A file of the package's share folder: in the source checkout this module runs from,
+    else under ``<prefix>/share/mrf_occupancy_ros`` of the first AMENT_PREFIX_PATH prefix
+    that has the package (as ament_index finds it)."""
+    source = source_root.joinpath(*parts)
+    if (source_root / "package.xml").is_file() and source.exists():
+        return source
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        marker = Path(prefix, "share", "ament_index", "resource_index", "packages", PACKAGE)
+        candidate = Path(prefix, "share", PACKAGE, *parts)
+        if marker.is_file():
+            return candidate if candidate.exists() else None
+    return None
+
+
+def bundled_bag(name: str = DEFAULT_BAG, source_root: Path = SOURCE_ROOT) -> tuple[Path, Path]:
+    """The bundled bag ``name`` and its params file; raises ReplayError if not installed."""
+    bag = package_share("bags", name, source_root=source_root)
+    params = package_share("bags", f"{name}_params.yaml", source_root=source_root)
+    if bag is None or params is None:
+        raise ReplayError(f"the bundled bag '{name}' is in neither the source tree nor AMENT_PREFIX_PATH")
+    return bag, params
+
+
+class Progress:
+    """A progress bar of scans read, on a terminal, redrawn at most 10 times a second."""
+
+    def __init__(self, total: int, stream: TextIO, enabled: bool):
+        self.total = max(total, 1)
+        self.stream = stream
+        self.enabled = enabled
+        self.started = time.perf_counter()
+        self._drawn = 0.0
+
+    def __call__(self, done: int) -> None:
+        now = time.perf_counter()
+        if self.enabled and (now - self._drawn >= 0.1 or done >= self.total):
+            self._drawn = now
+            filled = min(30, 30 * done // self.total)
+            rate = done / max(now - self.started, 1e-9)
+            bar = "#" * filled + "." * (30 - filled)
+            self.stream.write(f"\r[{bar}] {done}/{self.total} scans  {rate:,.0f} scans/s")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="mrf_replay",
+        description="Map recorded bags (rosbag2, ROS 1) with the mapper node's own code and write the maps.",
+        epilog="Writes map_raw.pgm/.yaml, map_filtered.pgm/.yaml, maps.png, maps.mcap and summary.json "
+        "into --out. With no BAG: the bundled corridor bag with its parameters.",
+    )
+    parser.add_argument(
+        "bags",
+        nargs="*",
+        type=Path,
+        metavar="BAG",
+        help="rosbag2 directory, .mcap, .db3, ROS 1 .bag or a folder of them",
+    )
+    parser.add_argument(
+        "--params", type=Path, help="ROS 2 params file (mrf_mapper: or /**: ros__parameters:)"
+    )
+    parser.add_argument("--out", type=Path, default=Path("mrf_output"), help="output folder (./mrf_output)")
+    parser.add_argument(
+        "--scan-topic", action="append", default=[], metavar="T",
+        help="LaserScan topic; repeat for several lasers (default: the only one, or /scan)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--pose-topic", metavar="T", help="pose topic (default: TF, else a pose topic in the fixed frame)"
+    )
+    parser.add_argument(
+        "--fixed-frame",
+        metavar="F",
+        help="frame of the map (default: map if TF or poses reach it, else odom)",
+    )
+    parser.add_argument("--base-frame", default="base_link", metavar="F", help="robot base frame (base_link)")
+    parser.add_argument("--truth-topic", default="/ground_truth", help="ground-truth OccupancyGrid topic")
+    parser.add_argument(
+        "--timeline", nargs="?", type=float, const=0.0, metavar="PERIOD",
+        help="also write the maps published every PERIOD s of bag time into maps.mcap (publish_period)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--jobs", type=int, default=1,
+        help="map bags in parallel on a local Dask cluster of N worker processes (no clamping)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="map bags on the running Dask cluster at ADDRESS (tcp://host:8786); its workers need "
+        "this package and must open the bags at the paths given",
+    )  # fmt: skip
+    parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
+    parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
+    parser.add_argument(
+        "--namespace", default="", metavar="NS", help="--live: the node's namespace (a robot's)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    if args.scheduler is not None and args.jobs != 1:
+        parser.error("--jobs goes without --scheduler (the cluster's workers map the bags)")
+    if args.scheduler is not None and args.live:
+        parser.error("--scheduler goes without --live")
+    if not args.rate > 0.0:
+        parser.error("--rate must be > 0")
+    if args.namespace and not args.live:
+        parser.error("--namespace goes with --live")
+    if args.namespace and not args.namespace.startswith("/"):
+        args.namespace = "/" + args.namespace
+    if args.timeline is not None and args.timeline < 0.0:
+        parser.error("--timeline PERIOD must be > 0")
+    return args
+
+
+def load_values(args: argparse.Namespace) -> tuple[list[Path], dict[str, Value], str]:
+    """The bags, the parameter values and where the values came from."""
+    bags, params = list(args.bags), args.params
+    if not bags:
+        bag, bundled_params = bundled_bag()
+        bags = [bag]
+        params = params or bundled_params
+    if params is None:
+        return bags, defaults(), "defaults"
+    return bags, load_params_file(params), str(params)
+
+
+def plan_options(args: argparse.Namespace, values: dict[str, Value]) -> PlanOptions:
+    return PlanOptions(
+        scan_topics=tuple(args.scan_topic),
+        pose_topic=args.pose_topic,
+        fixed_frame=args.fixed_frame,
+        preferred_fixed_frame=str(values["map_frame"]).lstrip("/"),
+        base_frame=args.base_frame.lstrip("/"),
+        truth_topic=args.truth_topic,
+    )
+
+
+def timeline_period(args: argparse.Namespace, values: dict[str, Value]) -> float | None:
+    """Seconds of bag time between the timeline's maps, None for the final maps only."""
+    if args.timeline is None:
+        return None
+    return args.timeline or float(values["publish_period"])
+
+
+def offline_summary(result: MappingResult, jobs: int, scheduler: str | None = None) -> dict[str, Any]:
+    runs = result.runs
+    scans = sum(r.stats.scans_received for r in runs)
+    first = runs[0].plan
+    return {
+        "mode": "offline",
+        "fixed_frame": first.fixed_frame,
+        "scan_topic": first.scan_topic,
+        "pose_source": first.pose_source,
+        "bags": [_bag_entry(run) for run in runs],
+        "scans_read": scans,
+        "scans_integrated": sum(r.stats.scans_integrated for r in runs),
+        "scans_rejected": counts([r.stats.scans_rejected for r in runs]),
+        "poses_read": sum(r.stats.poses_received for r in runs),
+        "poses_rejected": counts([r.stats.poses_rejected for r in runs]),
+        "transforms_read": sum(r.stats.transforms_received for r in runs),
+        "transforms_rejected": counts([r.stats.transforms_rejected for r in runs]),
+        "mapping_seconds": round(result.seconds, 4),
+        "scans_per_second": round(scans / result.seconds, 1) if result.seconds > 0 else None,
+        "jobs": jobs,
+        "scheduler": scheduler,
+        "combine": result.combine,
+        "timeline_messages": result.timeline_messages,
+        "notes": [note for run in runs for note in run.plan.notes] + result.notes,
+    }
+
+
+def _bag_entry(run: BagRun) -> dict[str, Any]:
+    plan, stats = run.plan, run.stats
+    return {
+        "path": str(plan.path),
+        "scan_topic": plan.scan_topic,
+        "scan_topics": list(plan.scan_topics),
+        "scan_frames": list(plan.scan_frames),
+        "fixed_frame": plan.fixed_frame,
+        "pose_source": plan.pose_source,
+        "pose_topic": plan.pose_topic,
+        "pose_type": plan.pose_type,
+        "clock_offset_s": round(plan.clock_offset_ns * 1e-9, 6),
+        "clock_shifts_s": {key: round(ns * 1e-9, 6) for key, ns in sorted(plan.clock_shifts_ns.items())},
+        "truth_topic": plan.truth_topic,
+        "scans_read": stats.scans_received,
+        "scans_integrated": stats.scans_integrated,
+        "scans_rejected": dict(sorted(stats.scans_rejected.items())),
+        "poses_read": stats.poses_received,
+        "poses_rejected": dict(sorted(stats.poses_rejected.items())),
+        "transforms_read": stats.transforms_received,
+        "transforms_rejected": dict(sorted(stats.transforms_rejected.items())),
+        "seconds": round(run.seconds, 4),
+        "notes": list(plan.notes),
+    }
+
+
+def engine_summary(result: MappingResult) -> dict[str, Any]:
+    """Which engine mapped the scans: numba's kernels load in the background (their
+    seconds are not mapping time) while the numpy engine maps the first scans."""
+    mappers = {id(run.mapper): run.mapper for run in result.runs}.values()
+    return {
+        "compiled_scans": sum(mapper.compiled_scans for mapper in mappers),
+        "numba_load_seconds": None if engine.load_seconds is None else round(engine.load_seconds, 4),
+        "numba_load_error": engine.load_error,
+    }
+
+
+def nothing_mapped_reason(summary: dict[str, Any]) -> str:
+    """Why no scan was integrated, from the summary's counts, in a few words."""
+    parts = [f"{summary['scans_read']} scans read"]
+    for kind in ("scans", "poses", "transforms"):
+        rejected = summary.get(f"{kind}_rejected")
+        if rejected:
+            reasons = ", ".join(f"{reason} {count}" for reason, count in rejected.items())
+            parts.append(f"{kind} rejected: {reasons}")
+    return "; ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    engine.load_in_background()  # meanwhile the first scans are mapped by the numpy engine
+    bags, values, params_source = load_values(args)
+    mapper_config(values)  # fail early on a parameter set the core cannot use
+    if args.live and len(bags) != 1:
+        raise ReplayError("--live replays one bag at a time")
+    options = plan_options(args, values)
+    plans = [plan_bag(path, options) for path in bags]
+    for plan in plans:
+        print(f"mrf_replay: {plan.summary()}", file=sys.stderr)
+        for note in plan.notes:
+            print(f"mrf_replay: note: {plan.path.name}: {note}", file=sys.stderr)
+    planning = time.perf_counter() - started
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ReplayError(f"cannot create {out}: {error.strerror}") from None
+    writing = 0.0
+    if args.live:
+        from ..ros.live_replay import live_replay  # rclpy is needed only here
+
+        summary, maps, truth, views = live_replay(plans, values, args, out)
+        writing = summary["writing_seconds"]
+    else:
+        show = sys.stderr.isatty() and not args.no_progress
+        progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
+        period = timeline_period(args, values)
+        timeline = out / "maps.mcap"
+        result = map_bags(plans, values, args.jobs, timeline, progress, period, scheduler=args.scheduler)
+        progress.close()
+        for note in result.notes:
+            print(f"mrf_replay: note: {note}", file=sys.stderr)
+        mapper = result.mapper
+        maps = FinalMaps(
+            mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
+            mapper.raw, mapper.filtered,
+        )  # fmt: skip
+        summary, truth, views = offline_summary(result, args.jobs, args.scheduler), result.truth, result.views
+        summary["engine"] = engine_summary(result)
+        writing = result.timeline_seconds
+    summary["planning_seconds"] = round(planning, 4)
+    if summary["scans_integrated"] == 0:
+        write_summary(out, summary)
+        reason = nothing_mapped_reason(summary)
+        raise ReplayError(f"no scan was integrated ({reason}); see {out / 'summary.json'}")
+    summary["map"] = map_summary(maps)
+    summary["parameters_from"] = params_source
+    summary["parameters"] = values
+    summary["metrics"] = None
+    if truth is not None:
+        metrics_started = time.perf_counter()
+        try:
+            summary["metrics"] = compute_metrics(maps, truth, views)
+            summary["metrics_seconds"] = round(time.perf_counter() - metrics_started, 4)
+        except ValueError as error:
+            summary["metrics_skipped"] = str(error)
+            print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
+    writing_started = time.perf_counter()
+    written = [*write_map_files(out, maps, values), out / "maps.mcap"]
+    summary["writing_seconds"] = round(writing + time.perf_counter() - writing_started, 4)
+    summary["output_bytes"] = sum(path.stat().st_size for path in written)
+    summary["wall_seconds"] = round(time.perf_counter() - started, 4)
+    written.append(write_summary(out, summary))
+    rate = summary.get("scans_per_second")
+    print(
+        f"mrf_replay: {summary['scans_integrated']}/{summary['scans_read']} scans integrated"
+        + (f" ({rate:,.0f} scans/s)" if rate else "")
+        + f"; wrote {', '.join(p.name for p in written)} to {out}"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return run(args)
+    except (ReplayError, BagError, ParamsError, MapCapacityError, ValueError, OSError) as error:
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"mrf_replay: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mrf_replay: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""mrf_bench's live item: the installed node fed Hokuyo-class scans at 40 Hz over DDS.
+
+The node runs as its own process (``python -m mrf_occupancy_ros.ros.node``) on ROS_DOMAIN_ID
+95 with discovery limited to loopback; this process publishes, per tick, a PoseStamped of
+the laser (map frame, the laser at the base) and then the LaserScan with the same stamp,
+so every scan finds its pose at once. Counts and per-scan integration times come from the
+node's /diagnostics: latency = from the scan's receipt by the node to the end of its
+integration, integration time = OnlineMapper.insert_scan alone (p50 / p99 over the node's
+recent-scan window). CPU is the node's user + system time from
+/proc over the publishing window, in percent of one core.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from typing import IO
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import LaserScan as LaserScanMsg
+from std_msgs.msg import Header
+
+from ..core.scan import LaserScan, Pose2D
+from ..ros.ros_messages import time_msg
+
+DOMAIN_ID = 95
+RATE = 40.0
+"""Scans per second."""
+START_TIMEOUT = 60.0
+"""Seconds the node may take to start and match the publishers."""
+DRAIN_TIMEOUT = 10.0
+"""Seconds the node may take, after the last scan, to report every scan."""
+
+
+class LiveError(RuntimeError):
+    """The live measurement could not run (the node did not start or match)."""
+
+
+def live_environment() -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    return env
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as handle:
+        fields = handle.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _scan_message(scan: LaserScan) -> LaserScanMsg:
+    return LaserScanMsg(
+        header=Header(frame_id="laser"),
+        angle_min=scan.angle_min,
+        angle_max=scan.angle_max,
+        angle_increment=scan.angle_increment,
+        range_min=scan.range_min,
+        range_max=scan.range_max,
+        ranges=array.array("f", scan.ranges.astype("float32").tobytes()),
+    )
+
+
+def _pose_message(pose: Pose2D) -> PoseStamped:
+    orientation = Quaternion(x=0.0, y=0.0, z=math.sin(pose.yaw / 2), w=math.cos(pose.yaw / 2))
+    return PoseStamped(
+        header=Header(frame_id="map"),
+        pose=Pose(position=Point(x=pose.x, y=pose.y, z=0.0), orientation=orientation),
+    )
+
+
+def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str, float | int | str]:
+    """Feed the node ``seconds`` of scans at RATE Hz (cycling through ``scans``)."""
+    os.environ.update(live_environment())  # before rclpy.init: this process talks on DOMAIN_ID too
+    with tempfile.TemporaryFile(mode="w+") as log:
+        node_process = subprocess.Popen(
+            [sys.executable, "-m", "mrf_occupancy_ros.ros.node", "--ros-args", "-p", "publish_period:=1.0"],
+            env=live_environment(),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        context = Context()
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            return _publish(node_process, log, context, scans, seconds)
+        finally:
+            rclpy.try_shutdown(context=context)
+            node_process.send_signal(signal.SIGINT)
+            try:
+                node_process.wait(timeout=15.0)
+            except subprocess.TimeoutExpired:
+                node_process.kill()
+                node_process.wait()
+
+
+def _publish(
+    node_process: subprocess.Popen[str],
+    log: IO[str],
+    context: Context,
+    scans: Sequence[tuple[LaserScan, Pose2D]],
+    seconds: float,
+) -> dict[str, float | int | str]:
+    node = rclpy.create_node("mrf_bench_live", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    newest: dict[str, str] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(": mapping"):
+                newest.clear()
+                newest.update({value.key: value.value for value in status.values})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    scan_pub = node.create_publisher(LaserScanMsg, "scan", qos_profile_sensor_data)
+    pose_qos = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+    pose_pub = node.create_publisher(PoseStamped, "pose", pose_qos)
+    deadline = time.monotonic() + START_TIMEOUT
+    while not (newest and scan_pub.get_subscription_count() and pose_pub.get_subscription_count()):
+        if node_process.poll() is not None or time.monotonic() > deadline:
+            log.seek(0)
+            raise LiveError(f"the node did not start: {log.read().strip()[-300:] or 'timed out'}")
+        executor.spin_once(timeout_sec=0.1)
+    messages = [(_scan_message(scan), _pose_message(pose)) for scan, pose in scans]
+    count = round(seconds * RATE)
+    cpu_start, started = cpu_seconds(node_process.pid), time.monotonic()
+    for k in range(count):
+        while (wait := started + k / RATE - time.monotonic()) > 0:
+            executor.spin_once(timeout_sec=wait)
+        scan_msg, pose_msg = messages[k % len(messages)]
+        stamp = time_msg(time.time())
+        pose_msg.header.stamp = scan_msg.header.stamp = stamp
+        pose_pub.publish(pose_msg)
+        scan_pub.publish(scan_msg)
+    elapsed = time.monotonic() - started
+    cpu = cpu_seconds(node_process.pid) - cpu_start
+    deadline = time.monotonic() + DRAIN_TIMEOUT
+    before = dict(newest)
+    while time.monotonic() < deadline and (newest == before or _count(newest, "scans_integrated") < count):
+        executor.spin_once(timeout_sec=0.1)
+    received, integrated = _count(newest, "scans_received"), _count(newest, "scans_integrated")
+    node.destroy_node()
+    return {
+        "scans_published": count,
+        "publishing_s": round(elapsed, 3),
+        "scans_received": received,
+        "scans_integrated": integrated,
+        "scans_dropped": count - integrated,
+        "scans_rejected": _count(newest, "scans_rejected"),
+        "latency_ms_p50": float(newest.get("latency_p50_ms", "nan")),
+        "latency_ms_p99": float(newest.get("latency_p99_ms", "nan")),
+        "integration_ms_p50": float(newest.get("integration_time_p50_ms", "nan")),
+        "integration_ms_p99": float(newest.get("integration_time_p99_ms", "nan")),
+        "node_cpu_percent_of_one_core": round(100.0 * cpu / elapsed, 1),
+        "map_cells": _count(newest, "map_cells"),
+    }
+
+
+def _count(values: dict[str, str], key: str) -> int:
+    return int(values.get(key, "0"))

@@ -1,0 +1,260 @@
+"""``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
+
+    mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
+              [--scale-out BAGS]
+
+Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
+per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
+same scans, as ratios (when the reference and octomap-python are there); 1. scans/s of the
+core's per-scan update with and without the filter, Hokuyo-class scans in a simulated
+building, no-return clearing off and on; 2. per-scan time in a 40 m and a 400 m map;
+3. building both OccupancyGrid messages of a 4000 x 4000 map; 4. the node fed 40 Hz scans
+over DDS (``--live-seconds 0`` skips it); 5. bytes per map cell; 6. replays of the CARMEN
+logs in ``--datasets`` (when present); 7. with ``--scale-out BAGS`` (`make bench`: 8),
+mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 and 2 worker
+processes, and the speed-up (bench_cluster). ``--numpy`` uses the numpy reference path
+instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from ..core import compiled
+from . import cluster, core, native
+from .live import LiveError, live
+from .plot import write_plot
+from .scans import RESOLUTION, hokuyo_scans
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_DATASETS = REPO.parent / "shared" / "datasets"
+DEFAULT_CREF = REPO.parent / "shared" / "cref"
+TARGETS = {
+    "filtered_scans_per_s": 400.0,
+    "filter_cost_ratio": 1.5,
+    "large_to_small_ratio": 1.2,
+    "build_both_ms": 30.0,
+    "latency_ms_p99": 25.0,
+    "bytes_per_cell": 12.0,
+}
+"""The issue's targets: at least the first, at most the others."""
+
+
+def machine() -> dict[str, Any]:
+    """CPU, cores, memory and the versions that matter."""
+    model = platform.processor() or platform.machine()
+    memory_kb = 0
+    try:
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+        model = next(line.split(":", 1)[1].strip() for line in cpuinfo.splitlines() if "model name" in line)
+        meminfo = Path("/proc/meminfo").read_text().split()
+        memory_kb = int(meminfo[meminfo.index("MemTotal:") + 1])
+    except (OSError, StopIteration, ValueError):
+        pass
+    versions = {}
+    for package in ("numpy", "scipy", "numba", "llvmlite", "rclpy"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = None
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "memory_gb": round(memory_kb / 2**20, 1),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+        **versions,
+    }
+
+
+def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
+    """Every item; returns the results (also what bench.json holds)."""
+    use_compiled = compiled.AVAILABLE and not args.numpy
+    started = time.perf_counter()
+    log(f"simulating {args.scans} Hokuyo-class scans ...")
+    workload = hokuyo_scans(args.scans)
+    results: dict[str, Any] = {
+        "machine": machine(),
+        "engine": "numba" if use_compiled else "numpy",
+        "repeats": args.repeats,
+        "workload": workload.as_dict(),
+        "targets": TARGETS,
+    }
+    log("0. beside the C reference mapper and OctoMap, on the same scans ...")
+    results["native"] = native_item(args, workload, log)
+    log("1. per-scan update, filter on and off ...")
+    results["throughput"] = core.throughput(workload, args.repeats, use_compiled)
+    log("2. and 5. map size and memory ...")
+    results["map_size"] = core.map_size(workload, args.repeats, use_compiled)
+    log("3. building OccupancyGrid messages ...")
+    results["publishing"] = core.publishing(workload, max(args.repeats, 5), use_compiled)
+    log("6. real logs ...")
+    results["real_data"] = core.real_logs(args.datasets, use_compiled, log)
+    if args.live_seconds > 0:
+        log(f"4. the node fed 40 Hz scans for {args.live_seconds:g} s ...")
+        try:
+            results["live"] = live(workload.scans, args.live_seconds)
+        except LiveError as error:
+            results["live"] = {"error": str(error)}
+    if args.scale_out:
+        log(f"7. scale-out: {args.scale_out} office bags in-process and on 1 and 2 Dask workers ...")
+        results["scale_out"] = cluster.scale_out(args.scale_out, log=log)
+    results["benchmark_s"] = round(time.perf_counter() - started, 1)
+    return results
+
+
+def native_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
+    """Item 0 on the building's scans and, with the datasets, the Intel lab log at 1075 beams."""
+    source = args.cref / "ref_mapper.c"
+    results = {"building": native.compare(workload.scans, "building", source, RESOLUTION, args.repeats)}
+    with tempfile.TemporaryDirectory() as work:
+        intel = native.intel_x6(
+            args.datasets / "intel-lab" / "intel-corrected.log.gz", args.cref / "export_scans.py", Path(work)
+        )
+    if intel is not None:
+        log("   the Intel lab log at 1075 beams ...")
+        results["intel_x6"] = native.compare(intel, "intel_x6", source, RESOLUTION, args.repeats)
+    return results
+
+
+def native_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    for workload, items in results.items():
+        label = f"{workload}, {items['scans']} scans x {items['beams']} beams"
+        for clearing in ("no_clearing", "clear_on_no_return"):
+            item = items[clearing]
+            mode = "clearing on" if clearing == "clear_on_no_return" else "clearing off"
+            if "ratio_to_reference" in item:
+                rows.append((
+                    f"0. scans/s ours / C reference ({label}, {mode})",
+                    f"{item['ours_scans_per_s']:.0f} / {item['reference_scans_per_s']:.0f} "
+                    f"(ratio {item['ratio_to_reference']:.2f}; raw classes agree on "
+                    f"{100 * item['raw_class_agreement']:.2f} %)",
+                    "ratio >= 1, agree >= 99.5 %",
+                ))  # fmt: skip
+            if "ratio_to_octomap" in item:
+                rows.append(
+                    (
+                        f"0. ratio to OctoMap 1.10 ({label}, {mode})",
+                        f"{item['ratio_to_octomap']:.1f}",
+                        ">= 10",
+                    )
+                )
+    return rows
+
+
+def table(results: dict[str, Any]) -> str:
+    """The Markdown table of results against the targets."""
+    rows = [("item", "measured", "target"), *native_rows(results.get("native", {}))]
+    for name, item in results["throughput"].items():
+        label = "no-return clearing on" if name == "clear_on_no_return" else "no-return clearing off"
+        rows += [
+            (f"1. scans/s with the filter ({label})", f"{item['filtered_scans_per_s']:.0f}", ">= 400"),
+            (f"1. scans/s raw only ({label})", f"{item['raw_scans_per_s']:.0f}", ""),
+            (f"1. filter cost, time ratio ({label})", f"{item['filter_cost_ratio']:.2f}", "<= 1.5"),
+        ]
+    size = results["map_size"]
+    rows += [
+        (
+            "2. ms per scan, 40 m vs 400 m map",
+            f"{size['small_map_ms_per_scan']:.2f} vs {size['large_map_ms_per_scan']:.2f} "
+            f"(ratio {size['large_to_small_ratio']:.2f})",
+            "ratio <= 1.2",
+        ),
+        (
+            "3. ms to build both OccupancyGrid messages, 4000 x 4000",
+            f"{results['publishing']['build_both_ms']:.1f}",
+            "<= 30",
+        ),
+        (
+            "3. ms to serialise both (what publish adds)",
+            f"{results['publishing']['serialize_both_ms']:.1f}",
+            "",
+        ),
+    ]
+    live_result = results.get("live")
+    if live_result and "error" not in live_result:
+        rows += [
+            (
+                "4. live 40 Hz: scans dropped",
+                f"{live_result['scans_dropped']} of {live_result['scans_published']}",
+                "0",
+            ),
+            (
+                "4. live: receipt-to-integration latency ms p50 / p99",
+                f"{live_result['latency_ms_p50']:.2f} / {live_result['latency_ms_p99']:.2f}",
+                "p99 <= 25",
+            ),
+            (
+                "4. live: integration (insert_scan) ms p50 / p99",
+                f"{live_result['integration_ms_p50']:.2f} / {live_result['integration_ms_p99']:.2f}",
+                "",
+            ),
+            ("4. live: node CPU, % of one core", f"{live_result['node_cpu_percent_of_one_core']:.0f}", ""),
+        ]
+    elif live_result:
+        rows.append(("4. live", live_result["error"], ""))
+    rows.append(("5. bytes per map cell", f"{size['bytes_per_cell']:.2f}", "<= 12"))
+    for name, log in results["real_data"].items():
+        rows.append(
+            (
+                f"6. {name}: {log['scans']} scans",
+                f"{log['replay_s']:.2f} s, {log['scans_per_s']:.0f} scans/s",
+                "",
+            )
+        )
+    if "scale_out" in results:
+        rows += cluster.table_rows(results["scale_out"])
+    lines = [f"| {' | '.join(row)} |" for row in rows]
+    lines.insert(1, "|---|---|---|")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="mrf_bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("bench_output"), help="output folder")
+    parser.add_argument("--scans", type=int, default=200, help="scans in the workload")
+    parser.add_argument("--repeats", type=int, default=7, help="timed runs per measurement")
+    parser.add_argument("--live-seconds", type=float, default=60.0, help="0 skips the live item")
+    parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs, */*.log.gz")
+    parser.add_argument("--numpy", action="store_true", help="the numpy reference path, not numba")
+    parser.add_argument("--cref", type=Path, default=DEFAULT_CREF, help="the C reference mapper's folder")
+    parser.add_argument(
+        "--scale-out", type=int, default=0, metavar="BAGS",
+        help="7. map BAGS office bags in-process and on 1 and 2 Dask workers (0: skip; make bench: 8)",
+    )  # fmt: skip
+    args = parser.parse_args(argv)
+    bad_scale_out = args.scale_out < 0 or args.scale_out == 1
+    if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0 or bad_scale_out:
+        print(
+            "mrf_bench: --scans and --repeats must be >= 1, --live-seconds >= 0, --scale-out 0 or >= 2",
+            file=sys.stderr,
+        )
+        sys.exit(2)
+    # SIGTERM exits through the finally blocks, so the live item's node is stopped too.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        print(f"mrf_bench: cannot create {args.out}: {error}", file=sys.stderr)
+        sys.exit(2)
+    results = run(args, lambda message: print(message, file=sys.stderr))
+    (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
+    (args.out / "bench.md").write_text(table(results))
+    write_plot(args.out / "bench.svg", results)
+    print(table(results))
+    print(f"wrote {args.out / 'bench.json'}, bench.md and bench.svg")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""map_server-compatible map files (PGM + YAML) and PNG images for people.
+
+Arrays are OccupancyGrid-ordered: row 0 is the lowest y. Image files are the other way
+up: their first row is the highest y. Trinary pixels: 0 occupied, 254 free, 205 unknown.
+Scale pixels: 255 - round(2.55 * value) for known cells, 205 unknown. Loading follows
+Nav2's map_server: p = (255 - pixel) / 255 (or pixel / 255 with negate), then the
+thresholds; between them, scale maps get round(100 (p - free) / (occupied - free)).
+"""
+
+from __future__ import annotations
+
+import struct
+import tempfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..core.conversions import UNKNOWN, validate_thresholds
+
+OCCUPIED_PIXEL, FREE_PIXEL, UNKNOWN_PIXEL = 0, 254, 205
+UNKNOWN_PIXEL_FREE_THRESH = 0.196
+"""Largest free_thresh written with a trinary image (ROS 1 map_saver's value): pixel 205
+means occupancy 1 - 205 / 255 = 0.196, so free_thresh 0.25 would load unknown as free."""
+
+
+class MapFileError(ValueError):
+    """A map YAML or image that cannot be read."""
+
+
+@dataclass(frozen=True)
+class MapFile:
+    """A map as map_server loads it: int8 OccupancyGrid values, row 0 = lowest y."""
+
+    values: np.ndarray
+    resolution: float
+    origin: tuple[float, float, float]  # x, y (metres), yaw (radians) of cell [0, 0]
+    mode: str = "trinary"
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.25
+
+
+def occupancy_to_pixels(
+    values: np.ndarray, mode: str = "trinary", occupied_thresh: float = 0.65, free_thresh: float = 0.25
+) -> np.ndarray:
+    """uint8 image (first row = highest y) of OccupancyGrid values.
+
+    Trinary images classify any values, trinary (0 / 100 / -1) or percentages (scale
+    output): occupied above occupied_thresh, free below free_thresh, else unknown.
+    """
+    if mode == "trinary":
+        pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
+        pixels[(values >= 0) & (values < 100.0 * free_thresh)] = FREE_PIXEL
+        pixels[values > 100.0 * occupied_thresh] = OCCUPIED_PIXEL
+    elif mode == "scale":
+        known = values >= 0
+        pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
+        pixels[known] = np.rint(255.0 - 2.55 * values[known].astype(np.float64)).astype(np.uint8)
+    else:
+        raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
+    return np.ascontiguousarray(pixels[::-1])
+
+
+def pixels_to_occupancy(
+    pixels: np.ndarray,
+    mode: str = "trinary",
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.25,
+    negate: bool = False,
+) -> np.ndarray:
+    """OccupancyGrid values (row 0 = lowest y) of a map image, as map_server loads it."""
+    shade = pixels.astype(np.float64) / 255.0
+    occupancy = shade if negate else 1.0 - shade
+    values = np.full(pixels.shape, UNKNOWN, dtype=np.int8)
+    occupied = occupancy > occupied_thresh
+    free = occupancy < free_thresh
+    if mode == "scale":  # 205 stays unknown; between the thresholds, Nav2's linear scale
+        known = pixels != UNKNOWN_PIXEL
+        occupied &= known
+        free &= known
+        between = ~occupied & ~free & known
+        ratio = (occupancy[between] - free_thresh) / (occupied_thresh - free_thresh)
+        values[between] = np.rint(ratio * 100.0)
+    values[occupied] = 100
+    values[free] = 0
+    return np.ascontiguousarray(values[::-1])
+
+
+def write_map(
+    yaml_path: str | Path,
+    values: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    mode: str = "trinary",
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.25,
+) -> Path:
+    """Write ``<stem>.pgm`` and ``<stem>.yaml`` (map_server format); returns the YAML path.
+
+    Prefer trinary files for maps that planners load: a scale-mode PGM has no way to mark
+    unknown cells for map_server (it reads unknown from a PNG's alpha channel only).
+    """
+    validate_thresholds(occupied_thresh, free_thresh)
+    yaml_path = Path(yaml_path).with_suffix(".yaml")
+    image_path = yaml_path.with_suffix(".pgm")
+    pixels = occupancy_to_pixels(values, mode, occupied_thresh, free_thresh)
+    note = ""
+    if mode == "trinary" and free_thresh > UNKNOWN_PIXEL_FREE_THRESH:
+        note = (
+            f"# free_thresh is {UNKNOWN_PIXEL_FREE_THRESH}, not {free_thresh}: map_server reads the unknown "
+            f"pixel 205 as occupancy 1 - 205/255 = {UNKNOWN_PIXEL_FREE_THRESH},\n# so a larger free_thresh "
+            "would load the unknown cells as free. Occupied and free pixels are unchanged.\n"
+        )
+        free_thresh = UNKNOWN_PIXEL_FREE_THRESH
+    header = f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii")
+    image_path.write_bytes(header + pixels.tobytes())
+    metadata = {
+        "image": image_path.name,
+        "mode": mode,
+        "resolution": float(resolution),
+        "origin": [round(float(origin[0]), 9), round(float(origin[1]), 9), 0.0],
+        "negate": 0,
+        "occupied_thresh": float(occupied_thresh),
+        "free_thresh": float(free_thresh),
+    }
+    yaml_path.write_text(note + yaml.safe_dump(metadata, sort_keys=False, default_flow_style=None))
+    return yaml_path
+
+
+def write_map_pair(
+    directory: str | Path,
+    raw_values: np.ndarray,
+    filtered_values: np.ndarray,
+    resolution: float,
+    origin: tuple[float, float],
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.25,
+    *,
+    raw_stem: str,
+    filtered_stem: str,
+) -> list[Path]:
+    """Write the raw and the filtered map as trinary ``<stem>.pgm`` + ``<stem>.yaml`` into
+    ``directory`` (created if needed); returns the files written, raw first, image before YAML.
+
+    Trinary whatever the maps' output mode: map_server keeps unknown cells unknown only in
+    trinary PGMs. All four files are written in a fresh folder inside ``directory``, then
+    renamed into place, image first: an existing entry (even a symlink pointing elsewhere)
+    is replaced, never written through, a failed write replaces nothing, and a YAML never
+    names a missing image.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".saving-", dir=directory) as staging:
+        staged: list[Path] = []
+        for stem, values in ((raw_stem, raw_values), (filtered_stem, filtered_values)):
+            yaml_path = write_map(
+                Path(staging) / f"{stem}.yaml",
+                values,
+                resolution,
+                origin,
+                "trinary",
+                occupied_thresh,
+                free_thresh,
+            )
+            staged += [yaml_path.with_suffix(".pgm"), yaml_path]
+        return [path.replace(directory / path.name) for path in staged]
+
+
+def read_map(yaml_path: str | Path) -> MapFile:
+    """Load a map_server YAML and its PGM image; raises MapFileError."""
+    yaml_path = Path(yaml_path)
+    try:
+        metadata = yaml.safe_load(yaml_path.read_text())
+        x, y, yaw = (float(v) for v in metadata["origin"])
+        mode = str(metadata.get("mode", "trinary"))
+        occupied_thresh = float(metadata["occupied_thresh"])
+        free_thresh = float(metadata["free_thresh"])
+        resolution = float(metadata["resolution"])
+        negate = bool(int(metadata.get("negate", 0)))
+        pixels = read_pgm(yaml_path.parent / metadata["image"])
+    except (OSError, KeyError, TypeError, IndexError, ValueError, yaml.YAMLError) as error:
+        raise MapFileError(f"cannot read map {yaml_path}: {error}") from None
+    values = pixels_to_occupancy(pixels, mode, occupied_thresh, free_thresh, negate)
+    return MapFile(values, resolution, (x, y, yaw), mode, occupied_thresh, free_thresh)
+
+
+def read_pgm(path: str | Path) -> np.ndarray:
+    """A binary (P5) 8-bit PGM as a uint8 array, first row first."""
+    data = Path(path).read_bytes()
+    fields: list[bytes] = []
+    position = 2
+    if data[:2] != b"P5":
+        raise MapFileError(f"{path} is not a binary PGM (P5)")
+    while len(fields) < 3:
+        while position < len(data) and data[position : position + 1].isspace():
+            position += 1
+        if data[position : position + 1] == b"#":
+            position = data.index(b"\n", position) + 1
+            continue
+        start = position
+        while position < len(data) and not data[position : position + 1].isspace():
+            position += 1
+        fields.append(data[start:position])
+    width, height, maxval = (int(f) for f in fields)
+    if maxval != 255:
+        raise MapFileError(f"{path}: only 8-bit PGM is supported (maxval {maxval})")
+    pixels = np.frombuffer(data, dtype=np.uint8, count=width * height, offset=position + 1)
+    return pixels.reshape(height, width)
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write a uint8 grey (h, w) or RGB (h, w, 3) image as PNG (first row at the top)."""
+    image = np.ascontiguousarray(image, dtype=np.uint8)
+    colour_type = {2: 0, 3: 2}[image.ndim]
+    height, width = image.shape[:2]
+    rows = image.reshape(height, -1)
+    raw = np.hstack([np.zeros((height, 1), dtype=np.uint8), rows]).tobytes()  # filter 0
+
+    def chunk(kind: bytes, payload: bytes) -> bytes:
+        body = kind + payload
+        return struct.pack(">I", len(payload)) + body + struct.pack(">I", zlib.crc32(body))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)
+    path = Path(path)
+    body = chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body)
+    return path

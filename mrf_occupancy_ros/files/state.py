@@ -1,0 +1,252 @@
+"""The mapper's state on disk: everything needed to continue mapping bit for bit.
+
+A state file holds the raw log-odds L, the filtered log-odds F, both known masks, the
+grid's window of the global cell lattice and the parameters that shaped them. F is saved
+rather than recomputed because an incremental F and a batch v_n (*) L differ in float
+rounding. The int8 OccupancyGrid values are recomputed on load (they follow L, F and the
+output parameters).
+
+Layout, all little-endian::
+
+    MAGIC (12 bytes) | format version (u32) | header length (u32) | header (UTF-8 JSON)
+    | raw (float32) | filtered (float32) | observed (bool) | filtered_known (bool)
+    | SHA-256 of everything before it (32 bytes)
+
+Layers are row-major (rows, cols) arrays of the header's box, row 0 = lowest y. Writing is
+atomic: a temporary file in the state file's own directory, fsync, rename over the old
+file, fsync of the directory; a process killed while saving leaves the previous file
+whole (and at most a hidden ``.<name>.*.partial`` file, removed by the next save).
+
+Compatibility: a file is loaded only if its resolution, sensor model, clamping and
+``filter_enabled`` equal the configuration's; they decide what L holds. The kernel does
+not: a file saved with another kernel is loaded and F recomputed from L with the
+configured one (OnlineMapper.set_filter), as a live kernel change does. Output
+parameters only affect the recomputed values. Every failure is a StateError whose
+message is one line.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import secrets
+import struct
+from contextlib import suppress
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from ..core.grid import CellBox, MapCapacityError
+from ..core.mapper import LAYERS, FilterConfig, MapperConfig, OnlineMapper
+
+MAGIC = b"\x89MRFSTATE\r\n\x1a"
+"""First bytes of every state file (non-ASCII first byte and CR LF: like PNG, so text-mode
+copies and foreign files are told apart from damaged ones)."""
+FORMAT_VERSION = 1
+PREFIX = struct.Struct("<II")  # format version, header length
+DIGEST_SIZE = hashlib.sha256().digest_size
+MAX_HEADER_BYTES = 1 << 20
+STATE_LAYERS = ("raw", "filtered", "observed", "filtered_known")
+"""The layers saved, in file order; the value layers are recomputed."""
+PARTIAL_SUFFIX = ".partial"
+
+
+class StateError(Exception):
+    """A state file that cannot be read, used or written (message: one line)."""
+
+
+@dataclass(frozen=True)
+class SavedState:
+    """A state file's contents: layers over ``box`` (global cell indices) and what shaped them."""
+
+    path: Path
+    box: CellBox
+    shaping: dict[str, Any]
+    filter: FilterConfig
+    layers: dict[str, np.ndarray]
+
+
+def shaping(config: MapperConfig) -> dict[str, Any]:
+    """The configuration values that decide what L holds (a state must match them all)."""
+    sensor = config.sensor
+    return {
+        "resolution": config.resolution,
+        "p_hit": sensor.p_hit,
+        "p_miss": sensor.p_miss,
+        "clear_on_no_return": sensor.clear_on_no_return,
+        "no_return_range": sensor.no_return_range,
+        "max_range": sensor.max_range,
+        "clamp": config.clamp,
+        "clamp_min": config.clamp_min,
+        "clamp_max": config.clamp_max,
+        "filter_enabled": config.filter_enabled,
+    }
+
+
+def _dtype(name: str) -> np.dtype:
+    return np.dtype(LAYERS[name].dtype).newbyteorder("<")
+
+
+# -- writing --------------------------------------------------------------------------
+def save_state(path: str | Path, mapper: OnlineMapper) -> Path:
+    """Write ``mapper``'s state to ``path`` atomically (its directory is created if needed);
+    returns the path. Raises StateError, leaving any previous file as it was."""
+    path = Path(path)
+    box = mapper.grid.box
+    header = {
+        "box": [box.x0, box.y0, box.x1, box.y1],
+        "shaping": shaping(mapper.config),
+        "filter": asdict(mapper.config.filter),
+        "layers": {name: _dtype(name).str for name in STATE_LAYERS},
+    }
+    header_bytes = json.dumps(header, sort_keys=True).encode()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _remove_partials(path)
+        descriptor, temporary = _create_partial(path)
+        try:
+            with os.fdopen(descriptor, "wb") as stream:
+                digest = hashlib.sha256()
+                chunks = [MAGIC, PREFIX.pack(FORMAT_VERSION, len(header_bytes)), header_bytes]
+                chunks += [_flat_bytes(mapper.grid[name], _dtype(name)) for name in STATE_LAYERS]
+                for chunk in chunks:
+                    digest.update(chunk)
+                    stream.write(chunk)
+                stream.write(digest.digest())
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.replace(temporary, path)
+        except BaseException:
+            with suppress(FileNotFoundError):
+                os.unlink(temporary)
+            raise
+        _fsync_directory(path.parent)
+    except OSError as error:
+        raise StateError(f"cannot write state {path}: {error.strerror or error}") from None
+    return path
+
+
+def _flat_bytes(array: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """The array's cells as a flat uint8 view (no copy for native little-endian layers)."""
+    return np.ascontiguousarray(array, dtype=dtype).reshape(-1).view(np.uint8)
+
+
+def _create_partial(path: Path) -> tuple[int, Path]:
+    """A new, exclusively created ``.<name>.<random>.partial`` beside ``path`` (mode 0666
+    less the umask, like any file the node writes)."""
+    while True:
+        partial = path.with_name(f".{path.name}.{secrets.token_hex(6)}{PARTIAL_SUFFIX}")
+        try:
+            return os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), partial
+        except FileExistsError:
+            continue
+
+
+def _remove_partials(path: Path) -> None:
+    """Temporary files of saves of ``path`` that were killed before their rename."""
+    for partial in path.parent.glob(f".{glob.escape(path.name)}.*{PARTIAL_SUFFIX}"):
+        with suppress(FileNotFoundError):
+            partial.unlink()
+
+
+def _fsync_directory(directory: Path) -> None:
+    descriptor = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+# -- reading --------------------------------------------------------------------------
+def read_state(path: str | Path) -> SavedState:
+    """The contents of the state file at ``path``; raises StateError if it is missing,
+    foreign, of another format version, truncated or damaged."""
+    path = Path(path)
+    try:
+        with path.open("rb") as stream:
+            return _read(path, stream, os.fstat(stream.fileno()).st_size)
+    except OSError as error:
+        raise StateError(f"cannot read state {path}: {error.strerror or error}") from None
+
+
+def _read(path: Path, stream: BinaryIO, size: int) -> SavedState:
+    magic = stream.read(len(MAGIC))
+    if magic != MAGIC:
+        raise StateError(f"{path} is not a mapper state file")
+    prefix = stream.read(PREFIX.size)
+    if len(prefix) < PREFIX.size:
+        raise StateError(f"{path} is truncated ({size} bytes)")
+    version, header_length = PREFIX.unpack(prefix)
+    if version != FORMAT_VERSION:
+        raise StateError(f"{path} has state format version {version}; this version reads {FORMAT_VERSION}")
+    if header_length > min(MAX_HEADER_BYTES, size):
+        raise StateError(f"{path} is damaged: its header length {header_length} is impossible")
+    header_bytes = stream.read(header_length)
+    box, saved_shaping, saved_filter = _parse_header(path, header_bytes)
+    shape = (box.y1 - box.y0, box.x1 - box.x0)
+    cells = shape[0] * shape[1]
+    expected = len(MAGIC) + PREFIX.size + header_length + DIGEST_SIZE
+    expected += cells * sum(_dtype(name).itemsize for name in STATE_LAYERS)
+    if size != expected:
+        raise StateError(f"{path} is truncated or damaged: {size} bytes, its header describes {expected}")
+    digest = hashlib.sha256(magic + prefix + header_bytes)
+    layers: dict[str, np.ndarray] = {}
+    for name in STATE_LAYERS:
+        layer = np.empty(shape, dtype=_dtype(name))
+        flat = layer.reshape(-1).view(np.uint8)
+        if stream.readinto(flat) != flat.size:
+            raise StateError(f"{path} is truncated")
+        digest.update(flat)
+        layers[name] = layer
+    if stream.read(DIGEST_SIZE) != digest.digest():
+        raise StateError(f"{path} is damaged: its checksum does not match its contents")
+    return SavedState(path, box, saved_shaping, saved_filter, layers)
+
+
+def _parse_header(path: Path, header_bytes: bytes) -> tuple[CellBox, dict[str, Any], FilterConfig]:
+    try:
+        header = json.loads(header_bytes)
+        x0, y0, x1, y1 = (int(v) for v in header["box"])
+        saved_filter = FilterConfig(**header["filter"])
+        saved_shaping = dict(header["shaping"])
+        layer_types = dict(header["layers"])
+    except (ValueError, TypeError, KeyError, AttributeError) as error:
+        raise StateError(f"{path} is damaged: unreadable header ({type(error).__name__})") from None
+    if layer_types != {name: _dtype(name).str for name in STATE_LAYERS}:
+        raise StateError(f"{path} holds other layers than this version's: {sorted(layer_types)}")
+    if x1 < x0 or y1 < y0:
+        raise StateError(f"{path} is damaged: its box {[x0, y0, x1, y1]} is inside out")
+    return CellBox(x0, y0, x1, y1), saved_shaping, saved_filter
+
+
+# -- restoring ------------------------------------------------------------------------
+def restore_mapper(state: SavedState, config: MapperConfig) -> OnlineMapper:
+    """A mapper of ``config`` holding the saved map; raises StateError if the file was
+    shaped by other parameters or does not fit max_cells. A saved kernel other than
+    ``config.filter`` is replaced by it (F recomputed from L)."""
+    current = shaping(config)
+    problems = [
+        f"{name} is {state.shaping.get(name)!r} there but {value!r} here"
+        for name, value in current.items()
+        if state.shaping.get(name) != value
+    ]
+    problems += [f"unknown setting {name!r}" for name in sorted(state.shaping.keys() - current.keys())]
+    if problems:
+        raise StateError(f"{state.path} was made with other parameters: {'; '.join(problems)}")
+    try:
+        mapper = OnlineMapper(replace(config, filter=state.filter))
+        mapper.restore(state.box, {name: state.layers[name] for name in STATE_LAYERS})
+        if state.filter != config.filter:
+            mapper.set_filter(config.filter)
+    except (ValueError, MapCapacityError) as error:
+        raise StateError(f"cannot use state {state.path}: {' '.join(str(error).split())}") from None
+    return mapper
+
+
+def load_state(path: str | Path, config: MapperConfig) -> OnlineMapper:
+    """read_state then restore_mapper: the saved map in a mapper of ``config``."""
+    return restore_mapper(read_state(path), config)

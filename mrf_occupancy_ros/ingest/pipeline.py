@@ -1,0 +1,244 @@
+"""Scan, pose and transform messages in, integrated map out: the path shared by the node
+and replay.
+
+Messages are read by attribute (rclpy and rosbags objects alike). A scan goes through the
+same steps wherever it comes from: stamp check, geometry check, synchronisation with its
+pose source (pose_sync: a pose topic and the laser mounting, or a frame tree fed by
+TFMessages), and OnlineMapper.insert_scan. Every scan ends integrated or rejected with a
+reason code; a rejected one changes no cell. ``now`` is the caller's clock in seconds
+(node time live, bag time offline).
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.mapper import OnlineMapper
+from ..core.scan import LaserScan, ScanRejected, mirrored, validate_scan
+from ..files.params import Value, laser_offset
+from .messages import (
+    TransformSample,
+    check_frame,
+    frame_id,
+    header_stamp,
+    header_stamp_ns,
+    pose_from_msg,
+    scan_from_msg,
+    transform_from_msg,
+)
+from .pose_sync import Matched, PoseSource, ScanSynchronizer, TopicPoses, Unmatched
+
+TIMING_WINDOW = 1000
+"""Integration times kept for the percentiles (most recent scans)."""
+PAUSED = "paused"
+"""Reason code of scans dropped while the pipeline is paused."""
+INTERNAL_ERROR = "internal_error"
+"""Reason code of scans whose integration raised an unexpected exception."""
+FUTURE_POSE = "pose_from_the_future"
+"""Reason code of a pose stamped more than the pose buffer's span after ``now``: taking it
+would push every real pose out of the buffer and stop mapping until the clock caught up."""
+FUTURE_TRANSFORM = "transform_from_the_future"
+"""The same for a transform of /tf (its edge's samples would all be dropped)."""
+TF_LOOP = "tf_loop"
+"""Reason code of a transform that would make a frame its own ancestor."""
+NOT_TOPIC_POSES = "not_the_pose_source"
+"""Reason code of a pose message given to a pipeline whose scans are placed by TF."""
+
+
+@dataclass
+class PipelineStats:
+    """Counters since start (or reset): received = integrated + rejected + waiting."""
+
+    scans_received: int = 0
+    scans_integrated: int = 0
+    scans_rejected: Counter[str] = field(default_factory=Counter)
+    poses_received: int = 0
+    poses_rejected: Counter[str] = field(default_factory=Counter)
+    transforms_received: int = 0
+    transforms_rejected: Counter[str] = field(default_factory=Counter)
+    newest_integrated_stamp_ns: int | None = None
+    integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+    latency_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
+    """Receipt of a scan message to the end of its integration (includes waiting for a pose)."""
+
+    def integration_percentile(self, q: float) -> float:
+        """q-th percentile (0..100) of recent per-scan integration times, seconds."""
+        return float(np.percentile(self.integration_seconds, q)) if self.integration_seconds else 0.0
+
+    def latency_percentile(self, q: float) -> float:
+        """q-th percentile (0..100) of recent receipt-to-integration latencies, seconds."""
+        return float(np.percentile(self.latency_seconds, q)) if self.latency_seconds else 0.0
+
+
+@dataclass(frozen=True)
+class StampedScan:
+    """A scan waiting for its pose, with its exact header stamp (integer nanoseconds)."""
+
+    scan: LaserScan
+    stamp_ns: int
+    received: float  # time.perf_counter() when the message arrived, seconds
+
+
+class ScanPipeline:
+    """Validates, synchronises and integrates scans into an OnlineMapper."""
+
+    def __init__(
+        self,
+        mapper: OnlineMapper,
+        synchronizer: ScanSynchronizer[StampedScan],
+        map_frame: str = "map",
+    ):
+        self.mapper = mapper
+        self.sync = synchronizer
+        self.map_frame = map_frame
+        self.stats = PipelineStats()
+        self.paused = False
+        self.on_internal_error: Callable[[str], None] | None = None
+        """Called with the traceback text of an unexpected exception while integrating."""
+
+    @property
+    def source(self) -> PoseSource:
+        return self.sync.source
+
+    @property
+    def scans_waiting(self) -> int:
+        return self.sync.waiting
+
+    def add_pose_msg(self, msg: Any, now: float) -> None:
+        """A PoseStamped, PoseWithCovarianceStamped or Odometry of the base in map_frame."""
+        self.stats.poses_received += 1
+        poses = self.source
+        try:
+            if not isinstance(poses, TopicPoses):
+                raise ScanRejected(NOT_TOPIC_POSES, "scans are placed by TF")
+            check_frame(msg, self.map_frame)
+            stamp = header_stamp(msg)
+            pose = pose_from_msg(msg)
+            if stamp > now + poses.buffer.span:
+                raise ScanRejected(FUTURE_POSE, f"stamp {stamp:.3f} s is far after the clock's {now:.3f} s")
+        except ScanRejected as rejected:
+            self.stats.poses_rejected[rejected.reason] += 1
+            return
+        poses.add(stamp, pose)
+        self._integrate(self.sync.poll(now))
+
+    def add_transforms_msg(self, msg: Any, now: float, static: bool) -> None:
+        """A tf2_msgs/TFMessage (of /tf, or of /tf_static when ``static``) for the frame
+        tree of the pose source; ignored if the source has none."""
+        if getattr(self.source, "tree", None) is None:
+            return
+        samples = []
+        for transform in msg.transforms:
+            self.stats.transforms_received += 1
+            try:
+                samples.append(transform_from_msg(transform, static))
+            except ScanRejected as rejected:
+                self.stats.transforms_rejected[rejected.reason] += 1
+        self._add_transforms(samples, now, static)
+
+    def add_transform_samples(self, samples: list[TransformSample], now: float, static: bool) -> None:
+        """Transforms already read (e.g. the timeless ones of a bag) for the frame tree."""
+        if getattr(self.source, "tree", None) is None:
+            return
+        self.stats.transforms_received += len(samples)
+        self._add_transforms(samples, now, static)
+
+    def _add_transforms(self, samples: list[TransformSample], now: float, static: bool) -> None:
+        tree = self.source.tree  # type: ignore[attr-defined]
+        for sample in samples:
+            if not static and sample.stamp > now + tree.span:
+                reason = FUTURE_TRANSFORM
+            elif not tree.set_transform(sample.parent, sample.child, sample.stamp, sample.value, static):
+                reason = TF_LOOP
+            else:
+                continue
+            self.stats.transforms_rejected[reason] += 1
+        self._integrate(self.sync.poll(now))
+
+    def add_scan_msg(self, msg: Any, now: float) -> None:
+        """A sensor_msgs/LaserScan."""
+        received = time.perf_counter()
+        self.stats.scans_received += 1
+        try:
+            stamp, stamp_ns = header_stamp(msg), header_stamp_ns(msg)
+            scan = scan_from_msg(msg)
+            validate_scan(scan)
+        except ScanRejected as rejected:
+            self.stats.scans_rejected[rejected.reason] += 1
+            return
+        item = StampedScan(scan, stamp_ns, received)
+        self._integrate(self.sync.add_scan(stamp, item, now, frame_id(msg)))
+
+    def poll(self, now: float) -> None:
+        """Resolve scans whose wait for a pose has ended."""
+        self._integrate(self.sync.poll(now))
+
+    def flush(self) -> None:
+        """Resolve every waiting scan (end of input)."""
+        self._integrate(self.sync.flush())
+
+    def reset(self) -> None:
+        """Clear the map; poses and counters are kept."""
+        self.mapper.reset()
+
+    def _integrate(self, results: list[Matched[StampedScan] | Unmatched[StampedScan]]) -> None:
+        for result in results:
+            if isinstance(result, Unmatched):
+                self.stats.scans_rejected[result.reason] += 1
+                continue
+            if self.paused:
+                self.stats.scans_rejected[PAUSED] += 1
+                continue
+            started = time.perf_counter()
+            placement = result.placement
+            scan = mirrored(result.item.scan) if placement.mirrored else result.item.scan
+            try:
+                self.mapper.insert_scan(scan, placement.pose)
+            except ScanRejected as rejected:
+                self.stats.scans_rejected[rejected.reason] += 1
+                continue
+            except Exception:  # a bug or MemoryError: count it, keep the other scans going
+                self.stats.scans_rejected[INTERNAL_ERROR] += 1
+                if self.on_internal_error is not None:
+                    self.on_internal_error(traceback.format_exc())
+                continue
+            finished = time.perf_counter()
+            self.stats.integration_seconds.append(finished - started)
+            self.stats.latency_seconds.append(finished - result.item.received)
+            self.stats.scans_integrated += 1
+            newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
+            self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
+
+
+def topic_poses(values: dict[str, Value], **options: Any) -> TopicPoses:
+    """The pose-topic source the parameters give (``options`` go to TopicPoses)."""
+    return TopicPoses(
+        tolerance=float(values["pose_tolerance"]),
+        span=float(values["pose_buffer_span"]),
+        mount=laser_offset(values),
+        **options,
+    )
+
+
+def pipeline_from_params(
+    mapper: OnlineMapper,
+    values: dict[str, Value],
+    source: PoseSource | None = None,
+    map_frame: str | None = None,
+) -> ScanPipeline:
+    """A ScanPipeline with the synchroniser and frame the parameters give; ``source``
+    (default: the pose topic's) and ``map_frame`` (default: the parameter) override them."""
+    synchronizer: ScanSynchronizer[StampedScan] = ScanSynchronizer(
+        source if source is not None else topic_poses(values),
+        max_scan_wait=float(values["max_scan_wait"]),
+        max_waiting=int(values["max_waiting_scans"]),
+    )
+    frame = map_frame if map_frame is not None else str(values["map_frame"])
+    return ScanPipeline(mapper, synchronizer, frame)

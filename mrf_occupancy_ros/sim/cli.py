@@ -1,0 +1,276 @@
+"""``mrf_sim``: simulate a robot mapping a world and record it as a bag.
+
+    mrf_sim WORLD OUT [--storage mcap|sqlite3] [--seed N] [--pose-type pose|odom|tf]
+            [--scan-topic T] [--laser-mount X Y YAW] [--clock-offset S] [--ros1] [--no-localiser]
+
+Topics: the scan topic (``/scan``; sensor_msgs/LaserScan, frame ``laser``, mounted on the
+base at X, Y, YAW: the base origin by default), ``/ground_truth`` (nav_msgs/OccupancyGrid
+of the world in ``map``, once, offered transient_local) and the poses:
+
+- ``pose``: ``/pose``, geometry_msgs/PoseStamped of the base in ``map``;
+- ``odom``: ``/odom``, nav_msgs/Odometry of the base in ``map`` (child ``base_link``);
+- ``tf``: shaped like a real robot's bag: ``/tf`` with ``odom -> base_link`` from an
+  odometry that drifts (DRIFT per second) and the ``map -> odom`` correction of a
+  localiser (at LOCALISER_RATE; none with ``--no-localiser``), ``/tf_static`` with
+  ``base_link -> laser``, and ``/odom`` (the odometry, in ``odom``).
+
+Poses come at a higher rate than scans, with their own phase and jitter, as on a robot.
+Stamps are bag time (nonzero) and log times equal them, but with ``--clock-offset S`` the
+robot's clock (its scans, odometry and odom -> base_link) reads S seconds ahead of the
+recorder's, which stamps map -> odom and logs every message. ``--ros1`` writes a ROS 1
+.bag file, converted from the rosbag2 with rosbags. The same world, seed and options give
+the same messages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..bags.reader import BagError
+from ..bags.typestore import TF_STATIC_TOPIC, TF_TOPIC, laser_scan, odometry, planar_transform, pose_stamped
+from ..bags.writer import SENSOR_QOS, BagWriter
+from ..core.scan import Pose2D
+from ..evaluation.truth import World
+from .lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, Lidar, measure
+from .worlds import Trajectory, corridor, office
+
+START_NS = 1_700_000_000 * 1_000_000_000
+"""Bag time of the trajectory's start (2023-11-14T22:13:20Z)."""
+LEAD_TIME = 0.25
+"""Seconds of poses before the first scan and after the last one."""
+NS = 1_000_000_000
+POSE_TYPES = ("pose", "odom", "tf")
+DRIFT = (0.02, -0.01, 0.004)
+"""Odometry drift of the ``tf`` shape: metres, metres, radians per second of driving."""
+LOCALISER_RATE = 10.0
+"""Hz of the ``map -> odom`` correction of the ``tf`` shape."""
+
+
+@dataclass(frozen=True)
+class Shape:
+    """How the recording is shaped (see the module docstring); the defaults make the
+    bundled bags."""
+
+    pose_type: str = "pose"
+    scan_topic: str = "/scan"
+    laser_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    clock_offset: float = 0.0
+    ros1: bool = False
+    localiser: bool = True
+
+    def label(self, world: str, seed: int) -> str:
+        """The bag's ``mrf_sim`` custom data: the defaults' fields, then what differs."""
+        extra = [
+            f"{name}={value}"
+            for name, value, default in (
+                ("scan_topic", self.scan_topic, "/scan"),
+                ("laser_mount", ",".join(map(str, self.laser_mount)), "0.0,0.0,0.0"),
+                ("clock_offset", self.clock_offset, 0.0),
+                ("localiser", self.localiser, True),
+            )
+            if value != default
+        ]
+        return " ".join([f"world={world} seed={seed} pose_type={self.pose_type}", *extra])
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A world, its trajectory's sensor and the message rates (Hz)."""
+
+    build: Callable[[], tuple[World, Trajectory]]
+    lidar: Lidar
+    scan_rate: float
+    pose_rate: float
+
+
+SCENARIOS = {
+    "corridor": Scenario(corridor, CORRIDOR_LIDAR, scan_rate=5.0, pose_rate=20.0),
+    "office": Scenario(office, OFFICE_LIDAR, scan_rate=10.0, pose_rate=30.0),
+}
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    path: Path
+    scans: int
+    poses: int
+    duration: float
+
+
+def event_times(
+    scenario: Scenario, duration: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Scan and pose times (s from the trajectory start): scans on a jittered clock from
+    0.05 s; poses on their own clock, phase-shifted and jittered, covering every scan."""
+    scan_period, pose_period = 1.0 / scenario.scan_rate, 1.0 / scenario.pose_rate
+    scans = 0.05 + scan_period * np.arange(int((duration - 0.05) / scan_period) + 1)
+    scans = scans + rng.uniform(-0.002, 0.002, scans.size)
+    count = int((duration + 2 * LEAD_TIME) / pose_period) + 1
+    poses = -LEAD_TIME + 0.37 * pose_period + pose_period * np.arange(count)
+    poses = poses + rng.uniform(-0.1, 0.1, poses.size) * pose_period
+    return scans, poses
+
+
+def drift(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``tf`` shape's odometry error at times ``t`` (s): the pose of ``map`` in ``odom``."""
+    return DRIFT[0] * t, DRIFT[1] * t, DRIFT[2] * t
+
+
+def _compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    pose = Pose2D(*a).compose(Pose2D(*b))
+    return pose.x, pose.y, pose.yaw
+
+
+def _inverse(x: float, y: float, yaw: float) -> tuple[float, float, float]:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return -c * x - s * y, s * x - c * y, -yaw
+
+
+def simulate(
+    world_name: str, out: str | Path, storage: str = "mcap", seed: int = 1, pose_type: str = "pose",
+    shape: Shape | None = None,
+) -> SimulationResult:  # fmt: skip
+    """Write the bag of ``world_name`` to ``out`` (a new rosbag2 directory, or with
+    ``shape.ros1`` a ROS 1 .bag file); raises BagError."""
+    shape = shape or Shape(pose_type=pose_type)
+    if shape.pose_type not in POSE_TYPES:
+        raise BagError(f"pose type must be one of {', '.join(POSE_TYPES)}, got {shape.pose_type!r}")
+    out = Path(out)
+    if not shape.ros1:
+        return _simulate(world_name, out, storage, seed, shape)
+    from rosbags.convert.converter import ConverterError, convert  # a slow import, for ROS 1 only
+
+    staging = out.with_name(f".{out.name}.rosbag2")
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        result = _simulate(world_name, staging, storage, seed, shape)
+        convert([staging], out, "mcap", 9, None, "file", None, None, [], [], [], [])
+    except ConverterError as error:
+        out.unlink(missing_ok=True)
+        raise BagError(f"cannot write {out}: {error}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return SimulationResult(out, result.scans, result.poses, result.duration)
+
+
+def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape) -> SimulationResult:
+    scenario = SCENARIOS[world_name]
+    world, trajectory = scenario.build()
+    rng = np.random.default_rng(seed)
+    scan_times, pose_times = event_times(scenario, trajectory.duration, rng)
+    pose_x, pose_y, pose_yaw = trajectory.pose_at(pose_times)
+    speed, yaw_rate = trajectory.velocity_at(pose_times)
+    scan_x, scan_y, scan_yaw = trajectory.pose_at(scan_times)
+    mounted = shape.laser_mount != (0.0, 0.0, 0.0)
+    localiser = np.arange(-LEAD_TIME, trajectory.duration + LEAD_TIME, 1.0 / LOCALISER_RATE)
+    events = sorted(
+        [(t, 0, i) for i, t in enumerate(pose_times)]
+        + [(t, 1, i) for i, t in enumerate(scan_times)]
+        + (
+            [(t, 2, i) for i, t in enumerate(localiser)]
+            if shape.pose_type == "tf" and shape.localiser
+            else []
+        )
+    )
+    lidar = scenario.lidar
+    robot_clock = round(shape.clock_offset * NS)
+    with BagWriter(out, storage, custom_data={"mrf_sim": shape.label(world_name, seed)}) as bag:
+        truth_ns = START_NS - int(2 * LEAD_TIME * NS)
+        bag.write_grid("/ground_truth", truth_ns, "map", world.values(), world.resolution, world.origin)
+        if shape.pose_type == "tf":
+            mount = planar_transform(truth_ns + robot_clock, "base_link", lidar.frame_id, *shape.laser_mount)
+            bag.write_transforms(TF_STATIC_TOPIC, truth_ns, [mount])
+        for t, kind, i in events:
+            log_ns = START_NS + round(t * NS)
+            stamp = log_ns + robot_clock
+            if kind == 1:
+                base = (scan_x[i], scan_y[i], scan_yaw[i])
+                laser = _compose(base, shape.laser_mount) if mounted else base
+                ranges = measure(lidar, world, *laser, rng)
+                geometry = {
+                    "angle_min": lidar.angle_min,
+                    "angle_increment": lidar.angle_increment,
+                    "range_min": lidar.range_min,
+                    "range_max": lidar.range_max,
+                    "scan_time": 1.0 / scenario.scan_rate,
+                }
+                scan = laser_scan(stamp, lidar.frame_id, ranges, **geometry)
+                bag.write(shape.scan_topic, scan, log_time_ns=log_ns, qos=SENSOR_QOS)
+            elif kind == 2:
+                correction = _inverse(*(float(v) for v in drift(np.array(t))))
+                bag.write_transforms(TF_TOPIC, log_ns, [planar_transform(log_ns, "map", "odom", *correction)])
+            elif shape.pose_type == "tf":
+                odom = _compose(
+                    tuple(float(v) for v in drift(np.array(t))), (pose_x[i], pose_y[i], pose_yaw[i])
+                )
+                bag.write_transforms(TF_TOPIC, log_ns, [planar_transform(stamp, "odom", "base_link", *odom)])
+                message = odometry(stamp, "odom", "base_link", *odom, speed[i], yaw_rate[i])
+                bag.write("/odom", message, log_time_ns=log_ns)
+            elif shape.pose_type == "odom":
+                message = odometry(
+                    stamp, "map", "base_link", pose_x[i], pose_y[i], pose_yaw[i], speed[i], yaw_rate[i]
+                )
+                bag.write("/odom", message, log_time_ns=log_ns)
+            else:
+                bag.write(
+                    "/pose", pose_stamped(stamp, "map", pose_x[i], pose_y[i], pose_yaw[i]), log_time_ns=log_ns
+                )
+    return SimulationResult(out, scan_times.size, pose_times.size, trajectory.duration)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="mrf_sim", description="Simulate a robot mapping a world and record it as a bag."
+    )
+    parser.add_argument("world", choices=sorted(SCENARIOS), help="world to simulate")
+    parser.add_argument(
+        "out", type=Path, help="bag to create (must not exist): a rosbag2 directory, or with --ros1 a .bag"
+    )
+    parser.add_argument(
+        "--storage", choices=("mcap", "sqlite3"), default="mcap", help="rosbag2 storage (mcap)"
+    )
+    parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    parser.add_argument(
+        "--pose-type", choices=POSE_TYPES, default="pose",
+        help="/pose PoseStamped, /odom Odometry, or tf: /tf and /tf_static as a real robot records them",
+    )  # fmt: skip
+    parser.add_argument("--scan-topic", default="/scan", help="LaserScan topic (/scan)")
+    parser.add_argument(
+        "--laser-mount", nargs=3, type=float, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "YAW"),
+        help="the laser on the base (m, m, rad)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--clock-offset", type=float, default=0.0, metavar="S", help="robot clock minus recorder clock (s)"
+    )
+    parser.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
+    parser.add_argument("--no-localiser", action="store_true", help="tf: no map -> odom (odometry only)")
+    args = parser.parse_args(argv)
+    if args.out.exists():
+        print(f"mrf_sim: {args.out} exists already; not overwriting", file=sys.stderr)
+        return 2
+    shape = Shape(
+        args.pose_type,
+        args.scan_topic,
+        tuple(args.laser_mount),
+        args.clock_offset,
+        args.ros1,
+        not args.no_localiser,
+    )
+    try:
+        result = simulate(args.world, args.out, args.storage, args.seed, shape=shape)
+    except BagError as error:
+        print(f"mrf_sim: {error}", file=sys.stderr)
+        return 2
+    print(f"{result.path}: {args.world}, {result.scans} scans, {result.poses} poses, {result.duration:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
