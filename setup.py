@@ -40,7 +40,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "mrf_mapper = mrf_occupancy_ros.ros.node:main",
+            "mrf_mapper = mrf_occupancy_ros.ros.main:main",
             "mrf_replay = mrf_occupancy_ros.bags.replay:main",
             "mrf_sim = mrf_occupancy_ros.sim.cli:main",
             "mrf_import_carmen = mrf_occupancy_ros.datasets.carmen_import:main",

@@ -51,7 +51,8 @@ from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.ingest.messages import stamp_seconds
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses, interpolate
-from mrf_occupancy_ros.ros.node import POSE_MESSAGES, MrfMapperNode
+from mrf_occupancy_ros.ros.node import MrfMapperNode
+from mrf_occupancy_ros.ros.ros_messages import POSE_MESSAGES
 
 NODE_DOMAIN_IDS = range(40, 70)
 _free_domain_ids = iter(NODE_DOMAIN_IDS)

@@ -11,9 +11,10 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.interfaces import QosDurability, QosReliability
 
-from mrf_occupancy_ros.bags.reader import BagError, BagReader, read_messages
+from mrf_occupancy_ros.bags.reader import BagReader, read_messages
 from mrf_occupancy_ros.bags.typestore import TYPESTORE, grid_values
 from mrf_occupancy_ros.bags.writer import BagWriter, mcap_file
+from mrf_occupancy_ros.errors import BagError
 from mrf_occupancy_ros.ingest.messages import header_stamp, pose_from_msg, scan_from_msg
 
 BAGS = Path(__file__).resolve().parent.parent / "bags"

@@ -16,6 +16,7 @@ from mrf_occupancy_ros.bench import main as bench
 from mrf_occupancy_ros.bench import native as bench_native
 from mrf_occupancy_ros.bench.live import cpu_seconds
 from mrf_occupancy_ros.bench.scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
+from mrf_occupancy_ros.core.modes import Engine
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -41,7 +42,7 @@ def test_the_building_and_its_scans_are_what_the_issue_asks_for(workload):
 
 
 def test_map_size_and_memory(workload):
-    result = bench_core.map_size(workload, repeats=1, use_compiled=True)
+    result = bench_core.map_size(workload, repeats=1, engine=Engine.NUMBA)
     assert result["large_map_cells"] == [8000, 8000]  # 400 m at 0.05 m
     assert result["small_map_cells"] == [832, 832]  # 40 m plus the kernel radius, in 16-cell chunks
     assert result["bytes_per_cell"] == pytest.approx(12.0, abs=0.01)
@@ -49,7 +50,7 @@ def test_map_size_and_memory(workload):
 
 
 def test_publishing_builds_4000_by_4000_maps(workload):
-    result = bench_core.publishing(workload, repeats=1, use_compiled=True)
+    result = bench_core.publishing(workload, repeats=1, engine=Engine.NUMBA)
     assert result["map_cells"] == [4000, 4000]
     assert 0 < result["changed_cells_per_scan"] < 4000 * 4000 / 10
     assert result["build_both_ms"] > 0.0 and result["serialize_both_ms"] > 0.0
@@ -62,10 +63,10 @@ def test_real_logs_are_replayed(tmp_path):
     odometry = [f"{0.1 * k} 0.0 0.0 {0.1 * k} 0.0 0.0" for k in range(5)]  # stamps from 1 s: 0 is malformed
     lines = [f"FLASER 181 {beams} {odom} {k + 1}.0 host {k + 1}.0" for k, odom in enumerate(odometry)]
     (folder / "tiny.log.gz").write_bytes(gzip.compress("\n".join(lines).encode()))
-    result = bench_core.real_logs(tmp_path, use_compiled=True, log=print)
+    result = bench_core.real_logs(tmp_path, engine=Engine.NUMBA, log=print)
     assert set(result) == {"tiny"}
     assert result["tiny"]["scans"] == 5 and result["tiny"]["beams"] == 181 and result["tiny"]["rejected"] == 0
-    assert bench_core.real_logs(tmp_path / "absent", use_compiled=True, log=print) == {}
+    assert bench_core.real_logs(tmp_path / "absent", engine=Engine.NUMBA, log=print) == {}
 
 
 def test_cpu_seconds_of_this_process_grow():

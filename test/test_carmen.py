@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.datasets.carmen import CarmenError, parse_log, read_lines
+from mrf_occupancy_ros.datasets.carmen import parse_log, read_lines
+from mrf_occupancy_ros.errors import CarmenError
 
 DATASETS = Path(__file__).resolve().parents[2] / "shared" / "datasets"
 

@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,9 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mrf_occupancy_ros.core import compiled
-from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.raycast import traverse
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
 from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
@@ -85,7 +88,7 @@ CONFIGS = {
     "paper3": MapperConfig(resolution=0.1),
     "clear_clamp": MapperConfig(resolution=0.1, sensor=SensorModel(clear_on_no_return=True), clamp=True),
     "paper5_scale": MapperConfig(
-        resolution=0.1, filter=FilterConfig(size=5), output=OutputConfig(mode="scale")
+        resolution=0.1, filter=FilterConfig(size=5), output=OutputConfig(output_mode="scale")
     ),
     "paper7": MapperConfig(resolution=0.1, filter=FilterConfig(size=7, sigma2=1.0)),
     "raw_only": MapperConfig(resolution=0.1, filter_enabled=False),
@@ -98,7 +101,7 @@ CONFIGS = {
     "gated5_scale_clamp": MapperConfig(
         resolution=0.1,
         filter=FilterConfig(size=5, filter_mode="gated"),
-        output=OutputConfig(mode="scale"),
+        output=OutputConfig(output_mode="scale"),
         clamp=True,
     ),
 }
@@ -108,8 +111,8 @@ CONFIGS = {
 def test_compiled_and_numpy_maps_are_bit_identical(name):
     config = CONFIGS[name]
     fast, reference = OnlineMapper(config), OnlineMapper(config)
-    assert fast.use_compiled and fast._kernels() is compiled  # loaded by the first mapper
-    reference.use_compiled = False
+    assert fast._kernels() is compiled  # loaded by the first mapper
+    reference.set_engine(Engine.NUMPY)
     for scan, pose in hokuyo_like(11, 60, config.sensor.clear_on_no_return):
         assert fast.insert_scan(scan, pose) == reference.insert_scan(scan, pose)
     assert fast.grid.box == reference.grid.box
@@ -169,7 +172,8 @@ def test_the_kernels_also_run_as_plain_python():
     intrinsics have plain-Python twins, and the maps are the compiled ones."""
     script = (
         "import hashlib, sys; sys.path.insert(0, sys.argv[1]); import test_compiled as t\n"
-        "from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper\n"
+        "from mrf_occupancy_ros.core.mapper import OnlineMapper\n"
+        "from mrf_occupancy_ros.core.config import MapperConfig\n"
         "mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=t.FilterConfig(filter_mode='gated')))\n"
         "for scan, pose in t.hokuyo_like(3, 3, True): mapper.insert_scan(scan, pose)\n"
         "print(hashlib.sha256(b''.join(a.tobytes() for a in mapper.grid.layers.values())).hexdigest())\n"
@@ -190,10 +194,11 @@ def test_the_kernels_also_run_as_plain_python():
 def test_a_mapper_may_move_from_the_numpy_engine_to_the_kernels_between_scans():
     """What a node or replay does while numba loads in the background (engine.py)."""
     config = CONFIGS["gated5_scale_clamp"]
-    moving, reference = OnlineMapper(config), OnlineMapper(config)
-    reference.use_compiled = False
+    moving, reference = OnlineMapper(config), OnlineMapper(replace(config, engine=Engine.NUMPY))
     for k, (scan, pose) in enumerate(hokuyo_like(12, 30, config.sensor.clear_on_no_return)):
-        moving.use_compiled = k >= 15  # the kernels are ready from the 16th scan on
+        moving.set_engine(
+            Engine.NUMBA if k >= 15 else Engine.NUMPY
+        )  # the kernels are ready from the 16th scan on
         assert moving.insert_scan(scan, pose) == reference.insert_scan(scan, pose)
     assert (moving.compiled_scans, reference.compiled_scans) == (15, 0)
     for layer, array in moving.grid.layers.items():

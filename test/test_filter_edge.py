@@ -9,11 +9,12 @@ import pytest
 from test_compiled import hokuyo_like
 
 from mrf_occupancy_ros.core import cell_update, compiled
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
 from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.kernel import mrf_kernel
-from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
 from tools.heldout_maps import wins
 
 GATE = gate_thresholds(0.65, log_odds(0.9))
@@ -66,7 +67,7 @@ def test_a_cell_no_beam_reached_is_structure_behind_a_wall_or_inside_one():
 CONFIGS = {
     "trinary": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="edge")),
     "scale": MapperConfig(
-        resolution=0.1, filter=FilterConfig(filter_mode="edge"), output=OutputConfig(mode="scale")
+        resolution=0.1, filter=FilterConfig(filter_mode="edge"), output=OutputConfig(output_mode="scale")
     ),
     "5x5": MapperConfig(resolution=0.1, filter=FilterConfig(size=5, filter_mode="edge")),
     "point_kernel": MapperConfig(
@@ -86,19 +87,22 @@ def test_the_online_map_is_the_edge_map_of_the_online_layers(name: str, monkeypa
         raise AssertionError("the compiled engine has no edge mode")
 
     mapper, gated = OnlineMapper(config), OnlineMapper(config)
-    assert mapper.use_compiled == compiled.AVAILABLE and "edge" not in cell_update.COMPILED_FILTER_MODES
+    assert mapper._kernels() is (compiled if compiled.AVAILABLE else None)
+    assert "edge" not in cell_update.COMPILED_FILTER_MODES
     monkeypatch.setattr(compiled, "apply_cells", refuse)
     for scan, pose in hokuyo_like(3, 30, False):
         mapper.insert_scan(scan, pose)
     out = config.output
     shown = published_log_odds(
-        "edge", mapper.raw, mapper.filtered, mapper.observed, config.gate, kernel=mapper.kernel
+        "edge", mapper.raw, mapper.filtered, mapper.observed, mapper.rule.gate, kernel=mapper.kernel
     )
-    expected = occupancy_values(shown, mapper.filtered_known, out.mode, out.occupied_thresh, out.free_thresh)
+    expected = occupancy_values(
+        shown, mapper.filtered_known, out.output_mode, out.occupied_thresh, out.free_thresh
+    )
     assert np.array_equal(mapper.filtered_values, expected)
     assert np.array_equal(mapper.published_log_odds(), shown)
     monkeypatch.undo()
-    gated.set_filter(FilterConfig(config.filter.mode, config.filter.size, config.filter.sigma2,
+    gated.set_filter(FilterConfig(config.filter.kernel_mode, config.filter.size, config.filter.sigma2,
                                   config.filter.exact_eps, "gated"))  # fmt: skip
     for scan, pose in hokuyo_like(3, 30, False):
         gated.insert_scan(scan, pose)
@@ -141,8 +145,7 @@ def test_a_state_restored_into_the_edge_mode_gets_its_margin_and_its_map():
     edged = OnlineMapper(CONFIGS["trinary"])
     edged.restore(tight, {name: linear.grid[name][rows, cols].copy() for name in names})
     assert edged.grid.box.x0 <= tight.x0 - 2 and edged.grid.box.x1 >= tight.x1 + 2
-    config = CONFIGS["trinary"]
     shown = published_log_odds(
-        "edge", edged.raw, edged.filtered, edged.observed, config.gate, kernel=edged.kernel
+        "edge", edged.raw, edged.filtered, edged.observed, edged.rule.gate, kernel=edged.kernel
     )
     assert np.array_equal(edged.filtered_values, occupancy_values(shown, edged.filtered_known))

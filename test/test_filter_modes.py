@@ -10,11 +10,13 @@ import pytest
 from test_compiled import hokuyo_like
 from test_map_io import parse_png
 
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
-from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds, validate_filter_mode
+from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.kernel import mrf_kernel
-from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import Engine, FilterMode
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import World
 from mrf_occupancy_ros.files.figures import side_by_side
@@ -123,7 +125,7 @@ def test_where_f_already_says_occupied_the_gate_changes_nothing():
 
 def test_unknown_filter_modes_are_refused():
     with pytest.raises(ValueError, match="filter mode must be one of"):
-        validate_filter_mode("median")
+        FilterMode.of("median")
     with pytest.raises(ValueError, match="filter mode must be one of"):
         FilterConfig(filter_mode="robust")
 
@@ -131,7 +133,7 @@ def test_unknown_filter_modes_are_refused():
 CONFIGS = {
     "gated_trinary": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")),
     "gated_scale": MapperConfig(
-        resolution=0.1, filter=FilterConfig(filter_mode="gated"), output=OutputConfig(mode="scale")
+        resolution=0.1, filter=FilterConfig(filter_mode="gated"), output=OutputConfig(output_mode="scale")
     ),
     "gated_exact_dense": MapperConfig(
         resolution=0.1, filter=FilterConfig("exact", sigma2=1.0, filter_mode="gated")
@@ -144,7 +146,7 @@ CONFIGS = {
     "gated_point_kernel_scale": MapperConfig(
         resolution=0.1,
         filter=FilterConfig("exact", sigma2=1e-4, exact_eps=0.5, filter_mode="gated"),
-        output=OutputConfig(mode="scale"),
+        output=OutputConfig(output_mode="scale"),
     ),
     # Clamped at the OctoMap floor, above -l_occ: cells at the floor are seen free.
     "gated_clamped": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated"), clamp=True),
@@ -152,21 +154,22 @@ CONFIGS = {
 
 
 @pytest.mark.parametrize("name", CONFIGS)
-@pytest.mark.parametrize("use_compiled", [True, False])
-def test_the_online_map_is_the_gate_of_the_online_layers(name: str, use_compiled: bool):
+@pytest.mark.parametrize("engine", list(Engine))
+def test_the_online_map_is_the_gate_of_the_online_layers(name: str, engine: Engine):
     """Per scan, only cells near the scan are refreshed; the result is G of the whole map."""
     config = CONFIGS[name]
-    mapper = OnlineMapper(config)
-    mapper.use_compiled = use_compiled and mapper.use_compiled
+    mapper = OnlineMapper(replace(config, engine=engine))
     assert not name.startswith("gated_point_kernel") or mapper.kernel.shape == (1, 1)
     for scan, pose in hokuyo_like(3, 40, False):
         mapper.insert_scan(scan, pose)
     out = config.output
-    shown = published_log_odds("gated", mapper.raw, mapper.filtered, mapper.observed, config.gate)
-    expected = occupancy_values(shown, mapper.filtered_known, out.mode, out.occupied_thresh, out.free_thresh)
+    shown = published_log_odds("gated", mapper.raw, mapper.filtered, mapper.observed, mapper.rule.gate)
+    expected = occupancy_values(
+        shown, mapper.filtered_known, out.output_mode, out.occupied_thresh, out.free_thresh
+    )
     assert np.array_equal(mapper.filtered_values, expected)
     assert np.array_equal(mapper.published_log_odds(), shown)
-    linear = occupancy_values(mapper.filtered, mapper.filtered_known, out.mode, out.occupied_thresh)
+    linear = occupancy_values(mapper.filtered, mapper.filtered_known, out.output_mode, out.occupied_thresh)
     changed = np.count_nonzero(mapper.filtered_values != linear)
     assert changed > 100 if mapper.radius else changed == 0  # a 1 x 1 kernel erodes nothing to keep
 

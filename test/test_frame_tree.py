@@ -9,15 +9,8 @@ import numpy as np
 import pytest
 
 from mrf_occupancy_ros.core.scan import Pose2D
-from mrf_occupancy_ros.ingest.frame_tree import (
-    NO_TRANSFORM,
-    NOT_CONNECTED,
-    NOT_LEVEL,
-    TF_TOO_OLD,
-    FrameTree,
-    Rigid,
-    planar,
-)
+from mrf_occupancy_ros.errors import Reason
+from mrf_occupancy_ros.ingest.frame_tree import FrameTree, Rigid, planar
 
 
 def about_z(yaw: float, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Rigid:
@@ -94,12 +87,12 @@ def test_a_chain_is_composed_from_the_fixed_frame_down_and_up():
 
 def test_lookups_follow_tf2s_rules():
     tree = robot_tree()
-    assert tree.lookup("map", "elsewhere", 1.5, 0.1) == NOT_CONNECTED
+    assert tree.lookup("map", "elsewhere", 1.5, 0.1) == Reason.NOT_CONNECTED
     assert tree.covers("map", "laser", 2.0)
     assert not tree.covers("map", "laser", 2.2)  # odom -> base_link's newest is 2.0: a scan would wait
     assert tree.lookup("odom", "laser", 2.05, tolerance=0.1) == tree.lookup("odom", "laser", 2.0, 0.1)
-    assert tree.lookup("odom", "laser", 2.2, tolerance=0.1) == NO_TRANSFORM
-    assert tree.lookup("odom", "laser", 0.8, tolerance=0.1) == TF_TOO_OLD
+    assert tree.lookup("odom", "laser", 2.2, tolerance=0.1) == Reason.NO_TRANSFORM
+    assert tree.lookup("odom", "laser", 0.8, tolerance=0.1) == Reason.TF_TOO_OLD
     exact = tree.lookup("odom", "base_link", 1.5, tolerance=0.0)
     assert close(exact, about_z(0.0, 1.0, 0.0))
     # a gap between samples is interpolated whatever its length, as tf2 does
@@ -120,7 +113,7 @@ def test_an_edge_keeps_its_span_and_restarts_when_its_clock_jumps_back():
     for k in range(50):
         tree.set_transform("odom", "base_link", 100.0 + 0.1 * k, about_z(0.0, float(k)), static=False)
     assert tree.duration == pytest.approx(2.0)
-    assert tree.lookup("odom", "base_link", 102.0, 0.05) == TF_TOO_OLD
+    assert tree.lookup("odom", "base_link", 102.0, 0.05) == Reason.TF_TOO_OLD
     tree.set_transform("odom", "base_link", 1.0, about_z(0.0, -1.0), static=False)  # the bag looped
     assert len(tree) == 1 and close(tree.lookup("odom", "base_link", 1.0, 0.0), about_z(0.0, -1.0))
 
@@ -130,5 +123,5 @@ def test_a_laser_upside_down_is_mirrored_and_a_tilted_one_refused():
     assert mirrored and (pose.x, pose.y, pose.yaw) == pytest.approx((1.0, 2.0, 0.3))
     pose, mirrored = planar(about_z(0.3).compose(about_x(0.09)))
     assert not mirrored and pose.yaw == pytest.approx(0.3)
-    assert planar(about_z(0.3).compose(about_x(0.11))) == NOT_LEVEL
-    assert planar(about_x(math.pi / 2)) == NOT_LEVEL
+    assert planar(about_z(0.3).compose(about_x(0.11))) == Reason.NOT_LEVEL
+    assert planar(about_x(math.pi / 2)) == Reason.NOT_LEVEL

@@ -39,10 +39,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mrf_occupancy_ros.core.conversions import occupancy_values
-from mrf_occupancy_ros.core.filter_modes import FILTER_MODES
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import FilterMode
+from mrf_occupancy_ros.errors import Reason
 from mrf_occupancy_ros.files import params
-from mrf_occupancy_ros.ingest.pipeline import FUTURE_POSE, ScanPipeline, pipeline_from_params
+from mrf_occupancy_ros.files.params import pipeline_from_params
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 
 SCALE = float(os.environ.get("MRF_FUZZ_SCALE", "1"))
 STREAMS = round(180 * SCALE)  # about 11,000 messages; the count varies with test order
@@ -61,7 +63,7 @@ FUZZ = settings(
 
 MAP_SETTINGS = [
     {"filter_mode": mode, "output_mode": output, **kernel}
-    for mode in FILTER_MODES
+    for mode in FilterMode
     for output in ("trinary", "scale")
     for kernel in (
         {},  # the paper's 3 x 3 kernel
@@ -82,7 +84,7 @@ def check_published_map(mapper: OnlineMapper) -> None:
     """The map's values, refreshed scan by scan, are the filter mode's map of the final layers."""
     output = mapper.config.output
     expected = occupancy_values(
-        mapper.published_log_odds(), mapper.filtered_known, output.mode, output.occupied_thresh,
+        mapper.published_log_odds(), mapper.filtered_known, output.output_mode, output.occupied_thresh,
         output.free_thresh,
     )  # fmt: skip
     assert np.array_equal(mapper.filtered_values, expected)
@@ -187,7 +189,7 @@ def test_a_pose_far_in_the_future_does_not_stop_mapping() -> None:
     out of the buffer, and every later scan was rejected as older than the buffer."""
     mapped, stamp = mapped_pipeline()
     mapped.add_pose_msg(namespace_pose(GOOD_POSE, stamp + 86_400 * 10**9), 1000.1)
-    assert dict(mapped.stats.poses_rejected) == {FUTURE_POSE: 1}
+    assert dict(mapped.stats.poses_rejected) == {Reason.FUTURE_POSE: 1}
     for k in range(1, 6):
         mapped.add_pose_msg(namespace_pose(GOOD_POSE, stamp + k * 10**8), 1000.0 + 0.1 * k)
         mapped.add_scan_msg(namespace_scan(GOOD_SCAN, stamp + k * 10**8), 1000.0 + 0.1 * k)

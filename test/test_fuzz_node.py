@@ -42,7 +42,8 @@ from std_msgs.msg import Header
 
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.files import params
-from mrf_occupancy_ros.ingest.pipeline import ScanPipeline, pipeline_from_params
+from mrf_occupancy_ros.files.params import pipeline_from_params
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ros.node import MrfMapperNode
 
 pytestmark = pytest.mark.dds

@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.core.grid import CellBox, GrowingGrid, Layer, MapCapacityError
-from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.core.scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected
+from mrf_occupancy_ros.core.config import MapperConfig
+from mrf_occupancy_ros.core.grid import CellBox, GrowingGrid, Layer
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
+from mrf_occupancy_ros.errors import MapCapacityError, Reason, ScanRejected
 
 RESOLUTION = 0.25  # exact in binary, so world <-> cell arithmetic below is exact
 LAYERS = {"log_odds": Layer(np.float32, 0.0), "known": Layer(np.bool_, False), "values": Layer(np.int8, -1)}
@@ -185,10 +187,10 @@ def test_scan_that_would_exceed_max_cells_is_rejected_and_the_map_is_unchanged()
     for far in (Pose2D(50.0, 1.0, 0.0), Pose2D(1.0, -50.0, 0.0)):
         with pytest.raises(ScanRejected) as rejected:
             mapper.insert_scan(one_beam(2.0), far)
-        assert rejected.value.reason == MAP_TOO_LARGE
+        assert rejected.value.reason == Reason.MAP_TOO_LARGE
     with pytest.raises(ScanRejected) as rejected:
         mapper.insert_scan(one_beam(30.0), Pose2D(1.0, 1.0, math.pi / 4))
-    assert rejected.value.reason == MAP_TOO_LARGE
+    assert rejected.value.reason == Reason.MAP_TOO_LARGE
     assert (mapper.shape, mapper.origin, mapper.revision) == (shape, origin, revision)
     for name, array in before.items():
         np.testing.assert_array_equal(mapper.grid[name], array, err_msg=name)
@@ -198,5 +200,5 @@ def test_first_scan_beyond_max_cells_allocates_nothing():
     mapper = OnlineMapper(MapperConfig(resolution=0.01, max_cells=1000))
     with pytest.raises(ScanRejected) as rejected:
         mapper.insert_scan(one_beam(5.0), Pose2D(0.0, 0.0, 0.7))
-    assert rejected.value.reason == MAP_TOO_LARGE
+    assert rejected.value.reason == Reason.MAP_TOO_LARGE
     assert mapper.shape == (0, 0) and mapper.grid.nbytes == 0 and mapper.revision == 0

@@ -217,5 +217,5 @@ def test_window_mass_of_the_whole_kernel_and_beyond_is_its_sum():
 def test_make_kernel_by_name():
     np.testing.assert_array_equal(make_kernel("paper", 5, 0.25), mrf_kernel(5, 0.25))
     np.testing.assert_array_equal(make_kernel("exact", 3, 0.25, 1e-2), exact_kernel(0.25, 1e-2))
-    with pytest.raises(ValueError, match=r"kernel mode must be 'paper' or 'exact'"):
+    with pytest.raises(ValueError, match=r"kernel mode must be one of \('paper', 'exact'\)"):
         make_kernel("gaussian", 3, 0.25)

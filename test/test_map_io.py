@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
+from mrf_occupancy_ros.errors import MapFileError
 from mrf_occupancy_ros.files import map_io
 from mrf_occupancy_ros.files.map_io import (
-    MapFileError,
     occupancy_to_pixels,
     pixels_to_occupancy,
     read_map,

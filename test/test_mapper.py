@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import scipy.ndimage
 
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.conversions import occupancy_values
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.grid import CellBox
 from mrf_occupancy_ros.core.kernel import exact_kernel, mrf_kernel
-from mrf_occupancy_ros.core.mapper import LAYERS, FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.mapper import LAYERS, OnlineMapper
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
 from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize
 
@@ -79,7 +80,7 @@ SCANS = random_scans(300, seed=1)
 
 @pytest.mark.parametrize(
     "filter_config",
-    [FilterConfig(), FilterConfig(size=5), FilterConfig(mode="exact", exact_eps=1e-2)],
+    [FilterConfig(), FilterConfig(size=5), FilterConfig(kernel_mode="exact", exact_eps=1e-2)],
     ids=["paper3", "paper5", "exact"],
 )
 def test_online_filter_equals_batch_correlation_after_many_scans(filter_config):
@@ -149,7 +150,7 @@ def test_clamp_requires_a_negative_minimum_and_positive_maximum():
 def test_set_filter_to_exact_and_back_recomputes_the_filtered_map():
     mapper, _ = run(MapperConfig(resolution=RESOLUTION, sensor=SENSOR), SCANS[:120])
     revision = mapper.revision
-    exact = FilterConfig(mode="exact", exact_eps=1e-3)
+    exact = FilterConfig(kernel_mode="exact", exact_eps=1e-3)
     mapper.set_filter(exact)
     assert mapper.revision == revision + 1
     np.testing.assert_array_equal(mapper.kernel, exact_kernel(0.25, 1e-3))
@@ -176,9 +177,11 @@ def test_bad_filter_config_changes_nothing():
     mapper, _ = run(MapperConfig(resolution=RESOLUTION, sensor=SENSOR), SCANS[:20])
     before = {name: array.copy() for name, array in mapper.grid.layers.items()}
     kernel, revision = mapper.kernel.copy(), mapper.revision
-    for bad in (FilterConfig(size=4), FilterConfig(sigma2=-1.0), FilterConfig(mode="median")):
+    for bad in (FilterConfig(size=4), FilterConfig(sigma2=-1.0)):
         with pytest.raises(ValueError):
             mapper.set_filter(bad)
+    with pytest.raises(ValueError, match="kernel mode must be one of"):
+        FilterConfig(kernel_mode="median")  # refused when built, before any mapper sees it
     np.testing.assert_array_equal(mapper.kernel, kernel)
     assert mapper.revision == revision and mapper.config.filter == FilterConfig()
     for name, array in before.items():
@@ -204,7 +207,7 @@ def test_raw_known_is_observed_by_some_scan():
 
 def test_an_observed_cell_with_zero_log_odds_is_known():
     # l_free == -l_occ for p_hit = 0.9, p_miss = 0.1: a cell hit once and passed once has L = 0.
-    config = MapperConfig(resolution=1.0, output=OutputConfig(mode="scale"))
+    config = MapperConfig(resolution=1.0, output=OutputConfig(output_mode="scale"))
     mapper = OnlineMapper(config)
     mapper.insert_scan(
         LaserScan(np.array([2.0], np.float32), 0.0, 0.0, 0.1, 0.0, 10.0), Pose2D(0.5, 0.5, 0.0)
@@ -221,7 +224,9 @@ def test_an_observed_cell_with_zero_log_odds_is_known():
 @pytest.mark.parametrize("size", [3, 5, 7])
 def test_filtered_known_is_an_observed_cell_within_the_kernel_support(size):
     radius = size // 2
-    config = MapperConfig(resolution=1.0, filter=FilterConfig(size=size), output=OutputConfig(mode="scale"))
+    config = MapperConfig(
+        resolution=1.0, filter=FilterConfig(size=size), output=OutputConfig(output_mode="scale")
+    )
     mapper = OnlineMapper(config)
     # One beam along +y from (10.5, 10.5): observes cells x = 10, y = 10..14.
     mapper.insert_scan(
@@ -251,7 +256,7 @@ def test_filtered_known_is_an_observed_cell_within_the_kernel_support(size):
 
 @pytest.mark.parametrize("mode", ["trinary", "scale"])
 def test_unknown_is_minus_one_in_every_output(mode):
-    config = MapperConfig(resolution=RESOLUTION, sensor=SENSOR, output=OutputConfig(mode=mode))
+    config = MapperConfig(resolution=RESOLUTION, sensor=SENSOR, output=OutputConfig(output_mode=mode))
     mapper, _ = run(config, SCANS[:60])
     assert (mapper.raw_values[~mapper.observed] == -1).all()
     assert (mapper.filtered_values[~mapper.filtered_known] == -1).all()
@@ -267,7 +272,7 @@ def test_unknown_is_minus_one_in_every_output(mode):
 def assert_values_layers_are_fresh(mapper: OnlineMapper) -> None:
     """raw_values / filtered_values == occupancy_values recomputed over the whole map."""
     out = mapper.config.output
-    args = (out.mode, out.occupied_thresh, out.free_thresh)
+    args = (out.output_mode, out.occupied_thresh, out.free_thresh)
     np.testing.assert_array_equal(mapper.raw_values, occupancy_values(mapper.raw, mapper.observed, *args))
     np.testing.assert_array_equal(
         mapper.filtered_values, occupancy_values(mapper.filtered, mapper.filtered_known, *args)
@@ -284,7 +289,7 @@ def test_value_layers_equal_a_full_recompute_after_every_kind_of_change():
     assert_values_layers_are_fresh(mapper)
     assert set(np.unique(mapper.raw_values).tolist()) == {-1, 0, 100}
     assert {-1, 0} <= set(np.unique(mapper.filtered_values).tolist())
-    mapper.set_output(OutputConfig(mode="scale", occupied_thresh=0.7, free_thresh=0.3))
+    mapper.set_output(OutputConfig(output_mode="scale", occupied_thresh=0.7, free_thresh=0.3))
     assert_values_layers_are_fresh(mapper)
     assert len(np.unique(mapper.filtered_values)) > 30  # many grey levels now
     for scan, pose in SCANS[200:230]:
@@ -292,7 +297,7 @@ def test_value_layers_equal_a_full_recompute_after_every_kind_of_change():
     assert_values_layers_are_fresh(mapper)
     mapper.set_filter(FilterConfig(size=7, sigma2=1.0))
     assert_values_layers_are_fresh(mapper)
-    mapper.set_output(OutputConfig(mode="trinary", occupied_thresh=0.9, free_thresh=0.1))
+    mapper.set_output(OutputConfig(output_mode="trinary", occupied_thresh=0.9, free_thresh=0.1))
     for scan, pose in SCANS[230:260]:
         mapper.insert_scan(scan, pose)
     assert_values_layers_are_fresh(mapper)
@@ -325,5 +330,5 @@ def test_revision_counts_changes():
     empty = LaserScan(np.array([np.nan], np.float32), 0.0, 0.0, 0.1, 0.1, 5.0)
     assert mapper.insert_scan(empty, SCANS[0][1]).changed is None
     assert mapper.revision == 5
-    mapper.set_output(OutputConfig(mode="scale"))
+    mapper.set_output(OutputConfig(output_mode="scale"))
     assert mapper.revision == 6

@@ -7,10 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.core.scan import BAD_POSE, ScanRejected, validate_scan
+from mrf_occupancy_ros.core.scan import validate_scan
+from mrf_occupancy_ros.errors import PoseRejected, Reason, Rejected
 from mrf_occupancy_ros.ingest.messages import (
-    WRONG_FRAME,
-    ZERO_STAMP,
     check_frame,
     header_stamp,
     pose_from_msg,
@@ -73,18 +72,18 @@ def test_yaw_of_a_half_turn():
     ids=["zero", "tiny", "nan", "inf"],
 )
 def test_bad_quaternions_are_rejected(q):
-    with pytest.raises(ScanRejected) as rejected:
+    with pytest.raises(PoseRejected) as rejected:
         yaw_from_quaternion(*q)
-    assert rejected.value.reason == BAD_POSE
+    assert rejected.value.reason == Reason.BAD_POSE
 
 
 def test_stamps():
     assert stamp_seconds(SimpleNamespace(sec=3, nanosec=250_000_000)) == 3.25
     assert header_stamp(SimpleNamespace(header=header(0, 1))) == pytest.approx(1e-9)
     assert header_stamp(SimpleNamespace(header=header(12, 500_000_000))) == 12.5
-    with pytest.raises(ScanRejected) as rejected:
+    with pytest.raises(Rejected) as rejected:
         header_stamp(SimpleNamespace(header=header(0, 0)))
-    assert rejected.value.reason == ZERO_STAMP
+    assert rejected.value.reason == Reason.ZERO_STAMP
 
 
 def test_frames():
@@ -92,9 +91,9 @@ def test_frames():
     check_frame(SimpleNamespace(header=header(frame_id="/map")), "map")
     check_frame(SimpleNamespace(header=header(frame_id="map")), "/map")
     for wrong in ("odom", "", "map2", "base_link"):
-        with pytest.raises(ScanRejected) as rejected:
+        with pytest.raises(Rejected) as rejected:
             check_frame(SimpleNamespace(header=header(frame_id=wrong)), "map")
-        assert rejected.value.reason == WRONG_FRAME
+        assert rejected.value.reason == Reason.WRONG_FRAME
 
 
 def test_scan_from_msg_with_array_array_ranges():
@@ -152,9 +151,9 @@ def test_pose_from_each_message_type():
     ],
 )
 def test_bad_poses_are_rejected(x, y, z, q):
-    with pytest.raises(ScanRejected) as rejected:
+    with pytest.raises(PoseRejected) as rejected:
         pose_from_msg(pose_stamped(x, y, q, z))
-    assert rejected.value.reason == BAD_POSE
+    assert rejected.value.reason == Reason.BAD_POSE
 
 
 def test_real_rclpy_messages():
@@ -179,7 +178,7 @@ def test_real_rclpy_messages():
         inner.orientation.x, inner.orientation.y, inner.orientation.z, inner.orientation.w = q
         pose = pose_from_msg(pose_msg)
         assert (pose.x, pose.y) == (3.0, 4.0) and pose.yaw == pytest.approx(-2.0)
-    with pytest.raises(ScanRejected):
+    with pytest.raises(Rejected):
         header_stamp(geometry_msgs.PoseStamped())  # zero stamp by default
 
 

@@ -47,7 +47,7 @@ from mrf_occupancy_ros.core.scan import Pose2D
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.map_io import occupancy_to_pixels, read_map, read_pgm
 from mrf_occupancy_ros.ingest.messages import POSE_TYPES
-from mrf_occupancy_ros.ros.node import WARN_THROTTLE
+from mrf_occupancy_ros.ros.health import WARN_THROTTLE
 
 pytestmark = pytest.mark.dds
 

@@ -109,7 +109,7 @@ def test_launch_starts_the_installed_node_with_the_installed_params_file(
     (node,) = opaque.kwargs["function"](Context({**given, "namespace": "robot1"}))
     setup_py = (REPO / "setup.py").read_text()
     assert node.kwargs["package"] == "mrf_occupancy_ros" and node.kwargs["name"] == "mrf_mapper"
-    assert f'"{node.kwargs["executable"]} = mrf_occupancy_ros.ros.node:main"' in setup_py
+    assert f'"{node.kwargs["executable"]} = mrf_occupancy_ros.ros.main:main"' in setup_py
     assert node.kwargs["namespace"] == LaunchConfiguration("namespace")
     assert node.kwargs["parameters"] == [
         str(params_file),

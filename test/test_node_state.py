@@ -40,10 +40,11 @@ from test_node_process import EXECUTABLE, diagnostics_value, mapper_process, par
 
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.errors import StartupError
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.map_io import write_map
 from mrf_occupancy_ros.files.state import load_state, save_state
-from mrf_occupancy_ros.ros.node import MrfMapperNode, StartupError
+from mrf_occupancy_ros.ros.node import MrfMapperNode
 
 pytestmark = pytest.mark.dds
 

@@ -4,15 +4,16 @@ import math
 
 import pytest
 
-from mrf_occupancy_ros.core.mapper import FilterConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.config import FilterConfig, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.errors import ParamsError
 from mrf_occupancy_ros.files.params import (
     FILTER_PARAMETERS,
     NODE_NAME,
     OUTPUT_PARAMETERS,
     PARAMETERS,
     SPECS,
-    ParamsError,
     defaults,
     filter_config,
     laser_offset,
@@ -106,7 +107,7 @@ other_node:
         k: v for k, v in defaults().items() if k not in changed
     }
     assert filter_config(values) == FilterConfig(size=5, sigma2=1.0)
-    assert output_config(values) == OutputConfig(mode="scale")
+    assert output_config(values) == OutputConfig(output_mode="scale")
 
 
 def test_load_params_file_with_a_wildcard_section_and_node_override(tmp_path):

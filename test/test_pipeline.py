@@ -7,20 +7,10 @@ import numpy as np
 import pytest
 from namespace_messages import pose_msg, scan_msg
 
-from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.core.scan import (
-    BAD_ANGLES,
-    BAD_INCREMENT,
-    BAD_POSE,
-    BAD_RANGE_LIMITS,
-    EMPTY_SCAN,
-    RANGE_COUNT_MISMATCH,
-    LaserScan,
-    Pose2D,
-    ScanRejected,
-    validate_pose,
-    validate_scan,
-)
+from mrf_occupancy_ros.core.config import MapperConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.scan import LaserScan, Pose2D, validate_pose, validate_scan
+from mrf_occupancy_ros.errors import PoseRejected, Reason, ScanRejected
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses
 
@@ -79,16 +69,24 @@ def bad_scan(reason: str) -> SimpleNamespace:
     """A scan message that fails for ``reason``; stamped 10.5 (between poses) unless the stamp is bad."""
     return {
         "zero_stamp": scan_msg(0.0),
-        EMPTY_SCAN: scan_msg(10.5, ranges=[]),
-        BAD_INCREMENT: scan_msg(10.5, angle_increment=0.0),
-        BAD_ANGLES: scan_msg(10.5, angle_min=math.nan),
-        RANGE_COUNT_MISMATCH: scan_msg(10.5, angle_increment=math.pi / 30),
-        BAD_RANGE_LIMITS: scan_msg(10.5, range_min=9.0),
+        Reason.EMPTY_SCAN: scan_msg(10.5, ranges=[]),
+        Reason.BAD_INCREMENT: scan_msg(10.5, angle_increment=0.0),
+        Reason.BAD_ANGLES: scan_msg(10.5, angle_min=math.nan),
+        Reason.RANGE_COUNT_MISMATCH: scan_msg(10.5, angle_increment=math.pi / 30),
+        Reason.BAD_RANGE_LIMITS: scan_msg(10.5, range_min=9.0),
     }[reason]
 
 
 @pytest.mark.parametrize(
-    "reason", ["zero_stamp", EMPTY_SCAN, BAD_INCREMENT, BAD_ANGLES, RANGE_COUNT_MISMATCH, BAD_RANGE_LIMITS]
+    "reason",
+    [
+        "zero_stamp",
+        Reason.EMPTY_SCAN,
+        Reason.BAD_INCREMENT,
+        Reason.BAD_ANGLES,
+        Reason.RANGE_COUNT_MISMATCH,
+        Reason.BAD_RANGE_LIMITS,
+    ],
 )
 def test_invalid_scans_are_rejected_and_change_no_cell(mapped, reason):
     before = snapshot(mapped.mapper)
@@ -142,7 +140,7 @@ def test_a_pose_beyond_the_coordinate_limit_rejects_its_scan(mapped):
     mapped.add_pose_msg(pose_msg(13.0, 2e7, 0.0, 0.0), now=13.0)
     before = snapshot(mapped.mapper)
     mapped.add_scan_msg(scan_msg(13.0), now=13.0)
-    assert mapped.stats.scans_rejected == {BAD_POSE: 1}
+    assert mapped.stats.scans_rejected == {Reason.BAD_POSE: 1}
     assert_unchanged(mapped.mapper, before)
 
 
@@ -163,7 +161,7 @@ def test_a_scan_that_would_make_the_map_too_large_is_rejected():
     [
         (pose_msg(13.0, 1.0, 0.0, 0.0, frame="odom"), "wrong_frame"),
         (pose_msg(0.0, 1.0, 0.0, 0.0), "zero_stamp"),
-        (pose_msg(13.0, math.nan, 0.0, 0.0), BAD_POSE),
+        (pose_msg(13.0, math.nan, 0.0, 0.0), Reason.BAD_POSE),
     ],
 )
 def test_rejected_poses_are_counted_and_not_used(mapped, msg, reason):
@@ -177,7 +175,14 @@ def test_rejected_poses_are_counted_and_not_used(mapped, msg, reason):
 def test_received_equals_integrated_plus_rejected_plus_waiting_throughout():
     pipeline = make_pipeline(max_waiting=3)
     rng = np.random.default_rng(4)
-    reasons = ["zero_stamp", EMPTY_SCAN, BAD_INCREMENT, BAD_ANGLES, RANGE_COUNT_MISMATCH, BAD_RANGE_LIMITS]
+    reasons = [
+        "zero_stamp",
+        Reason.EMPTY_SCAN,
+        Reason.BAD_INCREMENT,
+        Reason.BAD_ANGLES,
+        Reason.RANGE_COUNT_MISMATCH,
+        Reason.BAD_RANGE_LIMITS,
+    ]
     t = 100.0
     for step in range(300):
         t += 0.05
@@ -249,17 +254,17 @@ def laser_scan(count=11, angle_min=-0.5, angle_max=0.5, increment=0.1, range_min
 @pytest.mark.parametrize(
     ("scan", "reason"),
     [
-        (laser_scan(count=0), EMPTY_SCAN),
-        (laser_scan(increment=-0.1), BAD_INCREMENT),
-        (laser_scan(increment=math.inf), BAD_INCREMENT),
-        (laser_scan(angle_max=math.inf), BAD_ANGLES),
-        (laser_scan(angle_min=0.6), BAD_ANGLES),
-        (laser_scan(angle_min=-7.0, angle_max=7.0, increment=14.0 / 10), BAD_ANGLES),
-        (laser_scan(count=13), RANGE_COUNT_MISMATCH),
-        (laser_scan(count=9), RANGE_COUNT_MISMATCH),
-        (laser_scan(range_min=-0.1), BAD_RANGE_LIMITS),
-        (laser_scan(range_max=math.nan), BAD_RANGE_LIMITS),
-        (laser_scan(range_min=6.0), BAD_RANGE_LIMITS),
+        (laser_scan(count=0), Reason.EMPTY_SCAN),
+        (laser_scan(increment=-0.1), Reason.BAD_INCREMENT),
+        (laser_scan(increment=math.inf), Reason.BAD_INCREMENT),
+        (laser_scan(angle_max=math.inf), Reason.BAD_ANGLES),
+        (laser_scan(angle_min=0.6), Reason.BAD_ANGLES),
+        (laser_scan(angle_min=-7.0, angle_max=7.0, increment=14.0 / 10), Reason.BAD_ANGLES),
+        (laser_scan(count=13), Reason.RANGE_COUNT_MISMATCH),
+        (laser_scan(count=9), Reason.RANGE_COUNT_MISMATCH),
+        (laser_scan(range_min=-0.1), Reason.BAD_RANGE_LIMITS),
+        (laser_scan(range_max=math.nan), Reason.BAD_RANGE_LIMITS),
+        (laser_scan(range_min=6.0), Reason.BAD_RANGE_LIMITS),
     ],
 )
 def test_validate_scan_reasons(scan, reason):
@@ -277,6 +282,6 @@ def test_validate_scan_accepts_one_beam_either_way(count):
 def test_validate_pose():
     validate_pose(Pose2D(-1e7, 1e7, 10.0))
     for bad in (Pose2D(math.nan, 0, 0), Pose2D(0, 0, math.inf), Pose2D(1.0000001e7, 0, 0)):
-        with pytest.raises(ScanRejected) as rejected:
+        with pytest.raises(PoseRejected) as rejected:
             validate_pose(bad)
-        assert rejected.value.reason == BAD_POSE
+        assert rejected.value.reason == Reason.BAD_POSE

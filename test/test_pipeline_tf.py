@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from namespace_messages import scan_msg, stamp, tf_msg, transform
 
-from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
-from mrf_occupancy_ros.ingest.frame_tree import NO_TRANSFORM, NOT_CONNECTED, FrameTree
-from mrf_occupancy_ros.ingest.messages import BAD_TRANSFORM, ZERO_STAMP
-from mrf_occupancy_ros.ingest.pipeline import FUTURE_TRANSFORM, NOT_TOPIC_POSES, TF_LOOP, ScanPipeline
+from mrf_occupancy_ros.core.config import MapperConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.errors import Reason
+from mrf_occupancy_ros.ingest.frame_tree import FrameTree
+from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TfPoses
 
 RESOLUTION = 0.1
@@ -59,7 +60,7 @@ def test_scans_without_transforms_expire_with_their_own_reasons():
     pipeline.add_scan_msg(laser_scan(1.3), now=1.3)  # base_link never moves on
     pipeline.add_scan_msg(laser_scan(1.3, frame="rear_laser"), now=1.3)  # not in the tree at all
     pipeline.poll(now=1.9)
-    assert dict(pipeline.stats.scans_rejected) == {NO_TRANSFORM: 1, NOT_CONNECTED: 1}
+    assert dict(pipeline.stats.scans_rejected) == {Reason.NO_TRANSFORM: 1, Reason.NOT_CONNECTED: 1}
     assert pipeline.mapper.shape == (0, 0)
 
 
@@ -89,11 +90,11 @@ def test_a_laser_mounted_upside_down_maps_its_mirrored_scan():
 @pytest.mark.parametrize(
     ("bad", "static", "reason"),
     [
-        (transform(0.0, "map", "base_link"), False, ZERO_STAMP),
-        (transform(1.0, "", "base_link"), False, BAD_TRANSFORM),
-        (transform(1.0, "map", "base_link", x=math.nan), False, BAD_TRANSFORM),
-        (transform(1.0, "base_link", "map"), False, TF_LOOP),
-        (transform(5000.0, "map", "base_link", x=9.0), False, FUTURE_TRANSFORM),
+        (transform(0.0, "map", "base_link"), False, Reason.ZERO_STAMP),
+        (transform(1.0, "", "base_link"), False, Reason.BAD_TRANSFORM),
+        (transform(1.0, "map", "base_link", x=math.nan), False, Reason.BAD_TRANSFORM),
+        (transform(1.0, "base_link", "map"), False, Reason.TF_LOOP),
+        (transform(5000.0, "map", "base_link", x=9.0), False, Reason.FUTURE_TRANSFORM),
     ],
     ids=["zero stamp", "no parent", "nan", "loop", "from the future"],
 )
@@ -111,4 +112,4 @@ def test_a_pose_message_is_not_what_a_tf_pipeline_takes():
     pipeline = tf_pipeline()
     pose = SimpleNamespace(header=SimpleNamespace(stamp=stamp(1.0), frame_id="map"), pose=None)
     pipeline.add_pose_msg(pose, now=1.0)
-    assert dict(pipeline.stats.poses_rejected) == {NOT_TOPIC_POSES: 1}
+    assert dict(pipeline.stats.poses_rejected) == {Reason.NOT_TOPIC_POSES: 1}

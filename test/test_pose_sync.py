@@ -5,10 +5,8 @@ import math
 import pytest
 
 from mrf_occupancy_ros.core.scan import Pose2D
+from mrf_occupancy_ros.errors import Reason
 from mrf_occupancy_ros.ingest.pose_sync import (
-    NO_POSE,
-    QUEUE_FULL,
-    TOO_OLD,
     Matched,
     PoseBuffer,
     ScanSynchronizer,
@@ -160,7 +158,7 @@ def test_a_waiting_scan_expires_after_max_scan_wait():
     assert sync.waiting == 0
     near, far = results
     assert isinstance(near, Matched) and near.placement.pose == Pose2D(0, 0, 0)  # nearest pose, held
-    assert isinstance(far, Unmatched) and far.reason == NO_POSE
+    assert isinstance(far, Unmatched) and far.reason == Reason.NO_POSE
 
 
 def test_flush_resolves_every_waiting_scan():
@@ -178,7 +176,7 @@ def test_a_scan_without_a_close_pose_is_rejected():
     add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     add_pose(sync, 3.0, Pose2D(1, 0, 0), now=3.0)
     [result] = sync.add_scan(2.0, "gap", now=3.0)
-    assert isinstance(result, Unmatched) and result.reason == NO_POSE
+    assert isinstance(result, Unmatched) and result.reason == Reason.NO_POSE
     [result] = sync.add_scan(1.09, "close", now=3.0)  # bracketed, 0.09 s from a pose
     assert isinstance(result, Matched)
     assert approx_pose(result.placement.pose, 0.045, 0.0, 0.0, abs_tol=1e-9)
@@ -189,7 +187,7 @@ def test_a_scan_older_than_the_buffer_is_rejected_as_too_old():
     for k in range(30):
         add_pose(sync, 10.0 + 0.1 * k, Pose2D(k, 0, 0), now=10.0 + 0.1 * k)
     [result] = sync.add_scan(5.0, "old", now=13.0)
-    assert isinstance(result, Unmatched) and result.reason == TOO_OLD
+    assert isinstance(result, Unmatched) and result.reason == Reason.TOO_OLD
     [result] = sync.add_scan(
         sync.source.buffer.oldest - 0.05, "just", now=13.0
     )  # within tolerance of the oldest
@@ -202,7 +200,7 @@ def test_the_waiting_queue_is_bounded():
     for k in range(5):
         results += sync.add_scan(float(k), k, now=0.0)
     assert sync.waiting == 3
-    assert [(r.item, r.reason) for r in results] == [(0, QUEUE_FULL), (1, QUEUE_FULL)]
+    assert [(r.item, r.reason) for r in results] == [(0, Reason.QUEUE_FULL), (1, Reason.QUEUE_FULL)]
     later = add_pose(sync, 4.0, Pose2D(0, 0, 0), now=0.0)
     assert [r.item for r in later] == [2, 3, 4]
     assert [type(r) for r in later] == [Unmatched, Unmatched, Matched]  # 2, 3 not within 0.1 s

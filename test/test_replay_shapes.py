@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from mrf_occupancy_ros.bags.mapping import map_bags
-from mrf_occupancy_ros.bags.plan import PlanOptions, ReplayError, plan_bag
+from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.bags.replay import main
 from mrf_occupancy_ros.bags.writer import BagWriter
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.errors import ReplayError
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import Shape, simulate
 

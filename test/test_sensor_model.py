@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+from mrf_occupancy_ros.core.config import MapperConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
 from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize
 

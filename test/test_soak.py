@@ -26,7 +26,7 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 from test_node_process import mapper_process, params_file, wait_exit
 
-from mrf_occupancy_ros.core.mapper import MapperConfig
+from mrf_occupancy_ros.core.config import MapperConfig
 from mrf_occupancy_ros.files.state import load_state
 from mrf_occupancy_ros.sim.lidar import Lidar, measure
 from mrf_occupancy_ros.sim.worlds import office

@@ -19,20 +19,24 @@ import numpy as np
 import pytest
 from dds_helpers import drive, snapshot
 
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.grid import CellBox
 from mrf_occupancy_ros.core.kernel import mrf_kernel
-from mrf_occupancy_ros.core.mapper import FilterConfig, MapperConfig, OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.scan import Pose2D
 from mrf_occupancy_ros.core.sensor_model import SensorModel
+from mrf_occupancy_ros.errors import StateError
 from mrf_occupancy_ros.files.map_io import write_map
-from mrf_occupancy_ros.files.state import FORMAT_VERSION, MAGIC, PREFIX, StateError, load_state, save_state
+from mrf_occupancy_ros.files.state import FORMAT_VERSION, MAGIC, PREFIX, load_state, save_state
 
 CONFIG = MapperConfig(resolution=0.1)
 CONFIGS = {
     "paper": CONFIG,
     "clamped": dataclasses.replace(CONFIG, clamp=True, clamp_min=-1.0, clamp_max=1.5),
-    "exact_kernel": dataclasses.replace(CONFIG, filter=FilterConfig(mode="exact", sigma2=0.25)),  # by FFT
+    "exact_kernel": dataclasses.replace(
+        CONFIG, filter=FilterConfig(kernel_mode="exact", sigma2=0.25)
+    ),  # by FFT
 }
 SHIFT = Pose2D(9.0, -4.0, 0.0)
 """The second half of a run is driven this far away, so the map grows after a resume."""
@@ -94,7 +98,7 @@ def test_a_resumed_run_equals_an_uninterrupted_one_bit_for_bit(tmp_path: Path, n
 
 def test_the_output_values_follow_the_configured_output(saved: tuple[Path, OnlineMapper]) -> None:
     path, _ = saved
-    scale = OutputConfig(mode="scale")
+    scale = OutputConfig(output_mode="scale")
     loaded = load_state(path, dataclasses.replace(CONFIG, output=scale))
     reference = mapped(CONFIG, scans_and_poses(12))
     reference.set_output(scale)
@@ -278,7 +282,8 @@ KILLED_SAVER = textwrap.dedent(
     import sys
     import numpy as np
     from mrf_occupancy_ros.core.grid import CellBox
-    from mrf_occupancy_ros.core.mapper import MapperConfig, OnlineMapper
+    from mrf_occupancy_ros.core.mapper import OnlineMapper
+    from mrf_occupancy_ros.core.config import MapperConfig
     from mrf_occupancy_ros.files.state import save_state
 
     mapper = OnlineMapper(MapperConfig(resolution=0.1, max_cells=10**7))

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from mrf_occupancy_ros.core.filter_modes import FILTER_MODES
 from mrf_occupancy_ros.core.grid import CellBox
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import FilterMode
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import World
 from mrf_occupancy_ros.files.figures import write_side_by_side
@@ -204,7 +204,9 @@ def heldout_markdown(heldout: dict[str, Any], setting: str = "config/real_lidar.
     """The held-out part of the results: the online maps of every mode on each recording,
     each mode's verdict against the raw map, and the batch sweep's means."""
     online = {name: source["online"] for name, source in heldout.items()}
-    verdicts = {mode: sum(wins(maps[mode], maps["raw"]) for maps in online.values()) for mode in FILTER_MODES}
+    verdicts = {
+        mode: sum(wins(maps[mode], maps["raw"]) for maps in online.values()) for mode in FilterMode.values()
+    }
     lines = [
         "",
         "**Held-out beams** (heldout_maps; every 10th scan of each recording kept out of the map, "
@@ -215,7 +217,7 @@ def heldout_markdown(heldout: dict[str, Any], setting: str = "config/real_lidar.
         + ", ".join(f"{mode} {count} of {len(online)}" for mode, count in verdicts.items())
         + ".",
         "",
-        *heldout_table(online, ("raw", *FILTER_MODES)),
+        *heldout_table(online, ("raw", *FilterMode.values())),
         "",
         "Held-out sweep (batch from the same raw maps; means over the recordings):",
         "",

@@ -32,18 +32,18 @@ from typing import Any
 import numpy as np
 
 from mrf_occupancy_ros.bags.mapping import MappingResult, map_bags
-from mrf_occupancy_ros.bags.plan import PlanOptions, ReplayError, plan_bag
-from mrf_occupancy_ros.bags.reader import BagError
+from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.bags.replay import bundled_bag
 from mrf_occupancy_ros.core.conversions import occupancy_values, probability
 from mrf_occupancy_ros.core.filter_modes import published_log_odds
 from mrf_occupancy_ros.core.filtering import dilate_known, filter_map
 from mrf_occupancy_ros.core.mapper import OnlineMapper
-from mrf_occupancy_ros.datasets.carmen import CarmenError, parse_log, read_lines
+from mrf_occupancy_ros.datasets.carmen import parse_log, read_lines
 from mrf_occupancy_ros.datasets.carmen_import import import_log
+from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayError
 from mrf_occupancy_ros.evaluation.metrics import Visibility, align, map_metrics, visibility
 from mrf_occupancy_ros.evaluation.truth import World
-from mrf_occupancy_ros.files.params import ParamsError, Value, load_params_file
+from mrf_occupancy_ros.files.params import Value, load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
 
 from .filter_report import modes_figure, results_markdown, write_results
@@ -63,7 +63,7 @@ def batch_layers(mapper: OnlineMapper, variant: Variant) -> tuple[np.ndarray, np
     known = dilate_known(mapper.observed, kernel.shape[0] // 2, pad=False)
     output = mapper.config.output
     shown = published_log_odds(
-        variant.filter_mode, mapper.raw, filtered, mapper.observed, mapper.config.gate, variant.line_test,
+        variant.filter_mode, mapper.raw, filtered, mapper.observed, mapper.rule.gate, variant.line_test,
         kernel,
     )  # fmt: skip
     values = occupancy_values(shown, known, "trinary", output.occupied_thresh, output.free_thresh)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mrf_occupancy_ros.core.mapper import FilterConfig
+from mrf_occupancy_ros.core.config import FilterConfig
 from mrf_occupancy_ros.files.params import Value
 
 

@@ -18,9 +18,10 @@ import numpy as np
 
 from mrf_occupancy_ros.bags.mapping import map_bags
 from mrf_occupancy_ros.bags.plan import BagPlan, PlanOptions, plan_bag
+from mrf_occupancy_ros.core.config import OutputConfig
 from mrf_occupancy_ros.core.conversions import occupancy_values
-from mrf_occupancy_ros.core.filter_modes import FILTER_MODES
-from mrf_occupancy_ros.core.mapper import OnlineMapper, OutputConfig
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import FilterMode, OutputMode
 from mrf_occupancy_ros.datasets.carmen import parse_log, read_lines
 from mrf_occupancy_ros.datasets.carmen_import import import_log
 from mrf_occupancy_ros.evaluation.heldout import HOLDOUT_EVERY, Beams, beam_agreement, held_out_beams
@@ -76,13 +77,14 @@ def split_map(
 
 
 def scores(
-    mapper: OnlineMapper, beams: Beams, modes: tuple[str, ...] = FILTER_MODES
+    mapper: OnlineMapper, beams: Beams, modes: tuple[str, ...] = FilterMode.values()
 ) -> dict[str, dict[str, float | int]]:
     """Held-out agreement of the raw map and of each filter mode's map, by label ("raw" and
     the mode names): trinary rates, scale log-loss and Brier. Leaves ``mapper`` in the last
     mode, in scale output."""
     output = mapper.config.output
-    trinary, scale = replace(output, mode="trinary"), replace(output, mode="scale")
+    trinary = replace(output, output_mode=OutputMode.TRINARY)
+    scale = replace(output, output_mode=OutputMode.SCALE)
     thresholds = {"occupied_thresh": output.occupied_thresh, "free_thresh": output.free_thresh}
 
     def agreement(layer: str, config: OutputConfig) -> dict[str, float | int]:

@@ -33,14 +33,14 @@ from typing import Any
 import numpy as np
 
 from mrf_occupancy_ros.bags.mapping import map_bags
-from mrf_occupancy_ros.bags.plan import PlanOptions, ReplayError, plan_bag
-from mrf_occupancy_ros.bags.reader import BagError
-from mrf_occupancy_ros.core.filter_modes import FILTER_MODES
+from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.core.mapper import OnlineMapper
-from mrf_occupancy_ros.datasets.carmen import CarmenError, CarmenLog, parse_log, read_lines
+from mrf_occupancy_ros.core.modes import FilterMode
+from mrf_occupancy_ros.datasets.carmen import CarmenLog, parse_log, read_lines
 from mrf_occupancy_ros.datasets.carmen_import import import_log
+from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayError
 from mrf_occupancy_ros.files.figures import write_side_by_side
-from mrf_occupancy_ros.files.params import ParamsError, Value, load_params_file
+from mrf_occupancy_ros.files.params import Value, load_params_file
 
 from .heldout_maps import bag_source, log_source, scores, split_map
 from .heldout_maps import table as heldout_table
@@ -197,7 +197,7 @@ def heldout_markdown(results: dict[str, Any], values: dict[str, Value]) -> str:
     return (
         f"Held-out beams (every 10th scan kept out of the map; {setting}; hit, blocked and "
         "unknown of the trinary map, log-loss and Brier of the scale map):\n\n"
-        + "\n".join(heldout_table(results, ("raw", *FILTER_MODES)))
+        + "\n".join(heldout_table(results, ("raw", *FilterMode.values())))
         + "\n"
     )
 

@@ -23,10 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from mrf_occupancy_ros.bags.plan import ReplayError
-from mrf_occupancy_ros.bags.reader import BagError
-from mrf_occupancy_ros.datasets.carmen import CarmenError
-from mrf_occupancy_ros.files.params import ParamsError, Value, load_params_file
+from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayError
+from mrf_occupancy_ros.files.params import Value, load_params_file
 
 from .heldout_maps import Source, scores, shared_sources, split_map
 from .real_data import DEFAULT_BAGS, DEFAULT_DATASETS, DEFAULT_PARAMS, REPO

@@ -5,7 +5,7 @@ Each task maps one bag into a mapper of its own, exactly as the serial path does
 (bag_mapping.map_bag), and sends back that mapper's layers (raw, filtered, observed and
 filtered_known over its grid's box), the scan views and held-out scans, and the run's
 stats. The client rebuilds every bag's mapper from its layers (OnlineMapper.restore) and
-bag_mapping sums them in bag order with add_maps, so the merged map equals the serial one
+bag_mapping sums them in bag order with OnlineMapper.add, so the merged map equals the serial one
 bit for bit.
 
 The embedded cluster's scheduler, nannies and workers listen on 127.0.0.1 only (ports
@@ -30,16 +30,16 @@ import dask
 import numpy as np
 from distributed import Client, LocalCluster, SpecCluster, rpc
 
+from ..core.config import MapperConfig
 from ..core.grid import CellBox
-from ..core.mapper import MapperConfig
+from ..errors import BagError, ClusterError, ReplayError
 from ..evaluation.heldout import HeldOutScan
 from ..evaluation.metrics import ScanView
 from ..evaluation.truth import World
 from ..files.params import Value
 from ..ingest.pipeline import PipelineStats
 from .mapping import BagRun, TrackedMapper, _map_bag_alone
-from .plan import BagPlan, ReplayError
-from .reader import BagError
+from .plan import BagPlan
 
 LAYERS = ("raw", "filtered", "observed", "filtered_known")
 """The mapper layers a task sends back (the OccupancyGrid values are recomputed from them)."""
@@ -52,10 +52,6 @@ IGNORE_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
 """A worker preload (script text): Ctrl-C at a terminal reaches the whole process group;
 the client stops the embedded cluster's workers itself, without their tracebacks."""
 WORKERS_NEED = "the cluster's workers need mrf_occupancy_ros installed and must open the bags at these paths"
-
-
-class ClusterError(ReplayError):
-    """The cluster cannot be reached or started, or a worker failed (message: one line)."""
 
 
 @dataclass

@@ -26,15 +26,16 @@ from typing import Any
 
 import numpy as np
 
-from ..core.mapper import InsertResult, MapperConfig, OnlineMapper
+from ..core.config import MapperConfig
+from ..core.mapper import InsertResult, OnlineMapper
 from ..core.scan import LaserScan, Pose2D, validate_pose, validate_scan
 from ..evaluation.heldout import HeldOutScan
 from ..evaluation.metrics import ScanView
 from ..evaluation.truth import World, truth_from_grid
-from ..files.params import Value, laser_offset, mapper_config
+from ..files.params import Value, laser_offset, mapper_config, pipeline_from_params, topic_poses
 from ..ingest.frame_tree import FrameTree
 from ..ingest.messages import frame_id
-from ..ingest.pipeline import PipelineStats, ScanPipeline, pipeline_from_params, topic_poses
+from ..ingest.pipeline import PipelineStats, ScanPipeline
 from ..ingest.pose_sync import PoseSource, TfPoses
 from .plan import BagPlan
 from .reader import BagReader
@@ -70,22 +71,6 @@ class TrackedMapper(OnlineMapper):
             reach = min(scan.range_max, self.config.sensor.max_range)
             self.views.append(ScanView(laser_pose, angles[~np.isnan(scan.ranges)], reach))
         return result
-
-
-def add_maps(target: OnlineMapper, source: OnlineMapper) -> None:
-    """target += source: raw and filtered log-odds summed, known cells united.
-
-    Exact for mappers of the same resolution and kernel without clamping (additivity).
-    """
-    if source.grid.box.cells == 0:
-        return
-    target.grid.ensure(source.grid.box)
-    rows, cols = target.grid.slices(source.grid.box)
-    target.raw[rows, cols] += source.raw
-    target.filtered[rows, cols] += source.filtered
-    target.observed[rows, cols] |= source.observed
-    target.filtered_known[rows, cols] |= source.filtered_known
-    target.set_output(target.config.output)  # recompute the OccupancyGrid values
 
 
 def pose_source(plan: BagPlan, values: dict[str, Value]) -> PoseSource:
@@ -148,7 +133,7 @@ class BagMaps:
         if self.base is None:
             return self.current
         combined = copy.deepcopy(self.base)
-        add_maps(combined, self.current)
+        combined.add(self.current)
         return combined
 
 
@@ -305,7 +290,7 @@ def _map_bags(
         )  # fmt: skip
         combined = runs[0].mapper
         for run in runs[1:]:
-            add_maps(combined, run.mapper)
+            combined.add(run.mapper)
         combine = f"sum of {len(plans)} per-bag maps, mapped in parallel by {where}"
         if timeline is not None:
             if timeline.period_ns is not None:
@@ -329,7 +314,7 @@ def _map_bags(
             if combined is None:
                 combined = mapper
             elif shared is None:
-                add_maps(combined, mapper)
+                combined.add(mapper)
         if len(plans) == 1:
             combine = "one bag"
         elif shared is not None:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 
+from ..errors import ReplayError
 from ..ingest.frame_tree import FrameTree
 from ..ingest.messages import POSE_TYPES, TransformSample
 from .survey import BagSurvey, StreamSurvey, survey_bag
@@ -32,10 +33,6 @@ CLOCK_SKEW_LIMIT = 2.0
 (more than tf's usual future-dating of 0.1 - 1 s, or a recorder's latency)."""
 PREFERRED_POSE_TOPICS = ("/pose", "/odom")
 """Pose topics tried first, in this order, among those in the fixed frame."""
-
-
-class ReplayError(Exception):
-    """A bag or option replay cannot use (message: one line)."""
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.typesys import Stores, get_typestore
 
+from ..errors import BagError
 from .typestore import ROS1_TF_MESSAGE, TF_MESSAGE, TYPESTORE
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
@@ -34,10 +35,6 @@ _READ_ERRORS = (Exception,)
 """What reading may raise: rosbags' own errors, and on corrupt data whatever its parsers
 hit (struct.error, OverflowError, UnicodeDecodeError, ...). Only rosbags code runs inside
 the guarded blocks, so this does not hide errors of ours."""
-
-
-class BagError(Exception):
-    """A bag that cannot be opened, read or written (message: one line)."""
 
 
 @dataclass(frozen=True)

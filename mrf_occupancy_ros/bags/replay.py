@@ -9,7 +9,7 @@ What to map is detected (bag_plan) unless given, and said in one line per bag. W
 BAG, the bundled corridor bag (the paper's experiment) is replayed with its parameters.
 Offline (the default), scans and poses go through pipeline.ScanPipeline with bag time as
 the clock; with ``--live`` the installed ``mrf_mapper`` node maps them over DDS instead
-(live_replay). ``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
+(bags.live). ``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
 ``--scheduler ADDRESS`` on a running Dask cluster (cluster.py); the merged map is the
 serial one bit for bit. Outputs go to DIR (default ./mrf_output): see replay_outputs.
 Errors are one line on stderr and exit code 2.
@@ -25,12 +25,11 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..core import engine
-from ..core.grid import MapCapacityError
-from ..files.params import ParamsError, Value, defaults, load_params_file, mapper_config
+from ..errors import BagError, MapCapacityError, ParamsError, ReplayError
+from ..files.params import Value, defaults, load_params_file, mapper_config
 from .mapping import BagRun, MappingResult, map_bags
 from .outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
-from .plan import PlanOptions, ReplayError, plan_bag
-from .reader import BagError
+from .plan import PlanOptions, plan_bag
 
 PACKAGE = "mrf_occupancy_ros"
 DEFAULT_BAG = "corridor"
@@ -283,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
         raise ReplayError(f"cannot create {out}: {error.strerror}") from None
     writing = 0.0
     if args.live:
-        from ..ros.live_replay import live_replay  # rclpy is needed only here
+        from .live import live_replay  # it imports rclpy, needed only here
 
         summary, maps, truth, views = live_replay(plans, values, args, out)
         writing = summary["writing_seconds"]

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..core.scan import ScanRejected
+from ..errors import Rejected
 from ..ingest.frame_tree import FrameTree, Rigid
 from ..ingest.messages import POSE_TYPES, TransformSample, frame_id, transform_from_msg
 from .reader import BagReader
@@ -147,7 +147,7 @@ def _add_transforms(edges: dict[str, EdgeSurvey], message: object, log_ns: int, 
     for transform in message.transforms:  # type: ignore[attr-defined]
         try:
             sample = transform_from_msg(transform, static)
-        except ScanRejected:
+        except Rejected:
             continue  # the mapping pass counts it
         edge = edges.get(sample.child)
         if edge is None or edge.parent != sample.parent or edge.static != static:

@@ -2,10 +2,11 @@
 
 By default it holds one ``/map`` + ``/map_raw`` pair, the final maps. With a timeline
 period P it also holds the maps as the node would publish them on a publish clock of P
-seconds of bag time: only when the map changed, stamped with the newest integrated scan;
-the final pair is always the last. Each further bag continues the clock one period after
-the last message of the one before. ``seconds`` is the time spent building and writing
-messages, so that mapping and writing can be reported apart.
+seconds of bag time, by the node's rule (publication.PublishRule: only when the map
+changed, stamped with the newest integrated scan); the final pair is always the last.
+Each further bag continues the clock one period after the last message of the one before.
+``seconds`` is the time spent building and writing messages, so that mapping and writing
+can be reported apart.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 from typing import Protocol
 
 from ..core.mapper import OnlineMapper
+from ..ingest.publication import PublishRule
 from .writer import BagWriter
 
 MAP_TOPICS = ("/map", "/map_raw")
@@ -42,7 +44,7 @@ class MapTimeline:
         self._next_tick: int | None = None
         self._shift = 0  # replay clock minus bag time, ns
         self._end = 0
-        self._published: object = None
+        self.rule = PublishRule()
         self.count = 0
         self.seconds = 0.0
 
@@ -67,11 +69,11 @@ class MapTimeline:
         self._publish(max(self._next_tick or 0, self._end), source)
 
     def _publish(self, tick_ns: int, source: MapSource) -> None:
-        stamp = source.stamp_ns
-        if source.revision == self._published or stamp is None:
+        stamp = self.rule.stamp_ns(source.revision, True, source.stamp_ns)
+        if stamp is None:
             return
         started = time.perf_counter()
-        self._published = source.revision
+        self.rule.published(source.revision)
         maps = source.maps()
         for topic, values in zip(MAP_TOPICS, (maps.filtered_values, maps.raw_values), strict=True):
             self.writer.write_grid(

@@ -23,7 +23,8 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
-from .reader import BagError, one_line
+from ..errors import BagError
+from .reader import one_line
 from .typestore import (
     TF_STATIC_TOPIC,
     TYPESTORE,
@@ -46,13 +47,13 @@ def _qos(reliability: QosReliability, durability: QosDurability, depth: int) -> 
     )  # fmt: skip
 
 
-SENSOR_QOS = _qos(QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5)
+OFFERED_SENSOR = _qos(QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5)
 """rclpy's qos_profile_sensor_data: what a laser driver offers."""
-STREAM_QOS = _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10)
+OFFERED_STREAM = _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10)
 """A reliable stream (poses, odometry)."""
-TF_QOS = _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 100)
+OFFERED_TF = _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 100)
 """tf2_ros's /tf publisher QoS."""
-LATCHED_QOS = _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
+OFFERED_LATCHED = _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
 """map_server's map QoS (and tf2_ros's /tf_static): reliable, transient_local, depth 1."""
 
 
@@ -95,7 +96,9 @@ class BagWriter:
     ) -> None:
         self._writer.__exit__(exc_type, exc, tb)
 
-    def write(self, topic: str, message: Any, log_time_ns: int | None = None, qos: Qos = STREAM_QOS) -> None:
+    def write(
+        self, topic: str, message: Any, log_time_ns: int | None = None, qos: Qos = OFFERED_STREAM
+    ) -> None:
         """Any message object of TYPESTORE; the log time defaults to its header stamp."""
         msgtype = message.__msgtype__
         connection = self._connections.get(topic)
@@ -107,7 +110,7 @@ class BagWriter:
         self.write_serialized(topic, msgtype, log_time_ns, TYPESTORE.serialize_cdr(message, msgtype), qos)
 
     def write_serialized(
-        self, topic: str, msgtype: str, log_time_ns: int, data: bytes, qos: Qos = STREAM_QOS
+        self, topic: str, msgtype: str, log_time_ns: int, data: bytes, qos: Qos = OFFERED_STREAM
     ) -> None:
         """A message already serialised as CDR (e.g. by rclpy), of a type TYPESTORE knows."""
         connection = self._connections.get(topic)
@@ -122,7 +125,7 @@ class BagWriter:
         self, topic: str, stamp_ns: int, frame_id: str, ranges: np.ndarray, **geometry: Any
     ) -> None:
         """A LaserScan (keyword arguments of ``laser_scan``), offered with sensor-data QoS."""
-        self.write(topic, laser_scan(stamp_ns, frame_id, ranges, **geometry), qos=SENSOR_QOS)
+        self.write(topic, laser_scan(stamp_ns, frame_id, ranges, **geometry), qos=OFFERED_SENSOR)
 
     def write_pose(self, topic: str, stamp_ns: int, frame_id: str, x: float, y: float, yaw: float) -> None:
         """A PoseStamped of a planar pose."""
@@ -137,7 +140,7 @@ class BagWriter:
 
     def write_transforms(self, topic: str, log_time_ns: int, transforms: list[Any]) -> None:
         """A TFMessage of TransformStamped messages; ``/tf_static`` is offered latched."""
-        qos = LATCHED_QOS if topic == TF_STATIC_TOPIC else TF_QOS
+        qos = OFFERED_LATCHED if topic == TF_STATIC_TOPIC else OFFERED_TF
         self.write(topic, tf_message(transforms), log_time_ns=log_time_ns, qos=qos)
 
     def write_grid(
@@ -153,7 +156,7 @@ class BagWriter:
     ) -> None:
         """An OccupancyGrid; ``latched`` offers it reliable + transient_local, like a map."""
         message = occupancy_grid(stamp_ns, frame_id, values, resolution, origin)
-        self.write(topic, message, log_time_ns, qos=LATCHED_QOS if latched else STREAM_QOS)
+        self.write(topic, message, log_time_ns, qos=OFFERED_LATCHED if latched else OFFERED_STREAM)
 
 
 @contextmanager

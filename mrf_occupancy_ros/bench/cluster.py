@@ -44,7 +44,7 @@ WORKERS = (1, 2)
 def _warm_up() -> None:
     """On a worker: import the mapping code and load the compiled kernels."""
     from ..bags.mapping import TrackedMapper
-    from ..core.mapper import MapperConfig
+    from ..core.config import MapperConfig
 
     TrackedMapper(MapperConfig(), track=False)
 

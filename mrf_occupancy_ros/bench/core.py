@@ -20,12 +20,15 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Header
 
+from ..core.config import MapperConfig
 from ..core.grid import CellBox
-from ..core.mapper import MapperConfig, OnlineMapper
-from ..core.scan import LaserScan, Pose2D, ScanRejected
+from ..core.mapper import OnlineMapper
+from ..core.modes import Engine
+from ..core.scan import LaserScan, Pose2D
 from ..core.sensor_model import SensorModel
-from ..datasets.carmen import CarmenError, parse_log, read_lines
-from ..files.params import ParamsError, load_params_file, mapper_config
+from ..datasets.carmen import parse_log, read_lines
+from ..errors import CarmenError, ParamsError, Rejected
+from ..files.params import load_params_file, mapper_config
 from ..ros.ros_messages import map_metadata, occupancy_grid, time_msg
 from .scans import BUILDING_SIZE, RESOLUTION, Workload
 
@@ -40,10 +43,8 @@ EXACT_CHUNK = 16
 """Grid chunk of the pre-sized maps: their sides (cells) are multiples of it."""
 
 
-def new_mapper(config: MapperConfig, use_compiled: bool) -> OnlineMapper:
-    mapper = OnlineMapper(config)
-    mapper.use_compiled = use_compiled and mapper.use_compiled
-    return mapper
+def new_mapper(config: MapperConfig, engine: Engine) -> OnlineMapper:
+    return OnlineMapper(replace(config, engine=engine))
 
 
 def run_seconds(mapper: OnlineMapper, scans: Scans) -> np.ndarray:
@@ -77,15 +78,15 @@ def _rate(total_seconds: np.ndarray, scans: int) -> float:
     return scans / float(np.median(total_seconds))
 
 
-def throughput(workload: Workload, repeats: int, use_compiled: bool) -> dict[str, dict[str, float]]:
+def throughput(workload: Workload, repeats: int, engine: Engine) -> dict[str, dict[str, float]]:
     """Item 1: scans/s of insert_scan with and without the filter, no-return clearing off and on."""
     results = {}
     n = len(workload.scans)
     for clear in (False, True):
         config = MapperConfig(resolution=RESOLUTION, sensor=SensorModel(clear_on_no_return=clear))
         mappers = {
-            "filtered": new_mapper(config, use_compiled),
-            "raw": new_mapper(replace(config, filter_enabled=False), use_compiled),
+            "filtered": new_mapper(config, engine),
+            "raw": new_mapper(replace(config, filter_enabled=False), engine),
         }
         runs = _timed_runs(mappers, workload.scans, repeats)
         filtered, raw = _rate(runs["filtered"], n), _rate(runs["raw"], n)
@@ -111,11 +112,11 @@ def _square_box(side_m: float) -> CellBox:
     return CellBox(centre - half, centre - half, centre + half, centre + half)
 
 
-def map_size(workload: Workload, repeats: int, use_compiled: bool) -> dict[str, float | list[int]]:
+def map_size(workload: Workload, repeats: int, engine: Engine) -> dict[str, float | list[int]]:
     """Item 2: per-scan time in a 40 m x 40 m map and in a 400 m x 400 m one (same scans),
     and item 5: bytes per cell of the whole mapper state of the large map."""
     config = MapperConfig(resolution=RESOLUTION, max_cells=200_000_000, grow_chunk=EXACT_CHUNK)
-    small, large = new_mapper(config, use_compiled), new_mapper(config, use_compiled)
+    small, large = new_mapper(config, engine), new_mapper(config, engine)
     small.grid.ensure(_square_box(BUILDING_SIZE).dilated(small.radius))
     large.grid.ensure(_square_box(LARGE_MAP_SIZE))
     runs = _timed_runs({"small": small, "large": large}, workload.scans, repeats)
@@ -136,10 +137,10 @@ def map_size(workload: Workload, repeats: int, use_compiled: bool) -> dict[str, 
     return results
 
 
-def publishing(workload: Workload, repeats: int, use_compiled: bool) -> dict[str, float | list[int]]:
+def publishing(workload: Workload, repeats: int, engine: Engine) -> dict[str, float | list[int]]:
     """Item 3: building both OccupancyGrid messages (and serialising them, as publish does)
     of a 4000 x 4000 map right after a scan changed a small part of it."""
-    mapper = new_mapper(MapperConfig(resolution=RESOLUTION, grow_chunk=EXACT_CHUNK), use_compiled)
+    mapper = new_mapper(MapperConfig(resolution=RESOLUTION, grow_chunk=EXACT_CHUNK), engine)
     mapper.grid.ensure(_square_box(PUBLISH_MAP_CELLS * RESOLUTION))
     for scan, pose in workload.scans:
         mapper.insert_scan(scan, pose)
@@ -168,7 +169,7 @@ def publishing(workload: Workload, repeats: int, use_compiled: bool) -> dict[str
     }
 
 
-def real_logs(datasets: Path, use_compiled: bool, log: Callable[[str], None]) -> dict[str, dict[str, float]]:
+def real_logs(datasets: Path, engine: Engine, log: Callable[[str], None]) -> dict[str, dict[str, float]]:
     """Item 6: each CARMEN log of ``datasets`` (``*/*.log.gz``) replayed through insert_scan
     with config/real_lidar.yaml; parsing is timed apart from mapping."""
     try:
@@ -184,7 +185,7 @@ def real_logs(datasets: Path, use_compiled: bool, log: Callable[[str], None]) ->
             log(f"mrf_bench: skipping {path}: {error}")
             continue
         parsed = time.perf_counter()
-        mapper, rejected = new_mapper(config, use_compiled), 0
+        mapper, rejected = new_mapper(config, engine), 0
         for carmen_scan in scans:
             scan = LaserScan(
                 carmen_scan.ranges,
@@ -196,7 +197,7 @@ def real_logs(datasets: Path, use_compiled: bool, log: Callable[[str], None]) ->
             )
             try:
                 mapper.insert_scan(scan, carmen_scan.laser_pose)
-            except ScanRejected:
+            except Rejected:
                 rejected += 1
         mapped = time.perf_counter() - parsed
         results[path.parent.name] = {

@@ -1,6 +1,6 @@
 """mrf_bench's live item: the installed node fed Hokuyo-class scans at 40 Hz over DDS.
 
-The node runs as its own process (``python -m mrf_occupancy_ros.ros.node``) on ROS_DOMAIN_ID
+The node runs as its own process (``python -m mrf_occupancy_ros.ros.main``) on ROS_DOMAIN_ID
 95 with discovery limited to loopback; this process publishes, per tick, a PoseStamped of
 the laser (map frame, the laser at the base) and then the LaserScan with the same stamp,
 so every scan finds its pose at once. Counts and per-scan integration times come from the
@@ -23,18 +23,17 @@ import time
 from collections.abc import Sequence
 from typing import IO
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import LaserScan as LaserScanMsg
 from std_msgs.msg import Header
 
 from ..core.scan import LaserScan, Pose2D
+from ..errors import LiveError
+from ..ros.qos import DIAGNOSTICS_DEPTH, RELIABLE_QOS
 from ..ros.ros_messages import time_msg
+from ..ros.session import RosSession
 
 DOMAIN_ID = 95
 RATE = 40.0
@@ -43,10 +42,6 @@ START_TIMEOUT = 60.0
 """Seconds the node may take to start and match the publishers."""
 DRAIN_TIMEOUT = 10.0
 """Seconds the node may take, after the last scan, to report every scan."""
-
-
-class LiveError(RuntimeError):
-    """The live measurement could not run (the node did not start or match)."""
 
 
 def live_environment() -> dict[str, str]:
@@ -88,18 +83,17 @@ def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str,
     os.environ.update(live_environment())  # before rclpy.init: this process talks on DOMAIN_ID too
     with tempfile.TemporaryFile(mode="w+") as log:
         node_process = subprocess.Popen(
-            [sys.executable, "-m", "mrf_occupancy_ros.ros.node", "--ros-args", "-p", "publish_period:=1.0"],
+            [sys.executable, "-m", "mrf_occupancy_ros.ros.main", "--ros-args", "-p", "publish_period:=1.0"],
             env=live_environment(),
             stdout=log,
             stderr=subprocess.STDOUT,
             text=True,
         )
-        context = Context()
-        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        session = RosSession()
         try:
-            return _publish(node_process, log, context, scans, seconds)
+            return _publish(node_process, log, session, scans, seconds)
         finally:
-            rclpy.try_shutdown(context=context)
+            session.close()
             node_process.send_signal(signal.SIGINT)
             try:
                 node_process.wait(timeout=15.0)
@@ -111,13 +105,11 @@ def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str,
 def _publish(
     node_process: subprocess.Popen[str],
     log: IO[str],
-    context: Context,
+    session: RosSession,
     scans: Sequence[tuple[LaserScan, Pose2D]],
     seconds: float,
 ) -> dict[str, float | int | str]:
-    node = rclpy.create_node("mrf_bench_live", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    node = session.create_node("mrf_bench_live")
     newest: dict[str, str] = {}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
@@ -126,24 +118,23 @@ def _publish(
                 newest.clear()
                 newest.update({value.key: value.value for value in status.values})
 
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTICS_DEPTH)
     scan_pub = node.create_publisher(LaserScanMsg, "scan", qos_profile_sensor_data)
-    pose_qos = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-    pose_pub = node.create_publisher(PoseStamped, "pose", pose_qos)
+    pose_pub = node.create_publisher(PoseStamped, "pose", RELIABLE_QOS)
     deadline = time.monotonic() + START_TIMEOUT
     while not (newest and scan_pub.get_subscription_count() and pose_pub.get_subscription_count()):
         if node_process.poll() is not None or time.monotonic() > deadline:
             log.seek(0)
             raise LiveError(f"the node did not start: {log.read().strip()[-300:] or 'timed out'}")
-        executor.spin_once(timeout_sec=0.1)
+        session.spin_once(0.1)
     messages = [(_scan_message(scan), _pose_message(pose)) for scan, pose in scans]
     count = round(seconds * RATE)
     cpu_start, started = cpu_seconds(node_process.pid), time.monotonic()
     for k in range(count):
         while (wait := started + k / RATE - time.monotonic()) > 0:
-            executor.spin_once(timeout_sec=wait)
+            session.spin_once(wait)
         scan_msg, pose_msg = messages[k % len(messages)]
-        stamp = time_msg(time.time())
+        stamp = time_msg(time.time_ns())
         pose_msg.header.stamp = scan_msg.header.stamp = stamp
         pose_pub.publish(pose_msg)
         scan_pub.publish(scan_msg)
@@ -152,9 +143,8 @@ def _publish(
     deadline = time.monotonic() + DRAIN_TIMEOUT
     before = dict(newest)
     while time.monotonic() < deadline and (newest == before or _count(newest, "scans_integrated") < count):
-        executor.spin_once(timeout_sec=0.1)
+        session.spin_once(0.1)
     received, integrated = _count(newest, "scans_received"), _count(newest, "scans_integrated")
-    node.destroy_node()
     return {
         "scans_published": count,
         "publishing_s": round(elapsed, 3),

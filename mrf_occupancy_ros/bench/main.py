@@ -31,8 +31,10 @@ from pathlib import Path
 from typing import Any
 
 from ..core import compiled
+from ..core.modes import Engine
+from ..errors import LiveError
 from . import cluster, core, native
-from .live import LiveError, live
+from .live import live
 from .plot import write_plot
 from .scans import RESOLUTION, hokuyo_scans
 
@@ -79,13 +81,13 @@ def machine() -> dict[str, Any]:
 
 def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     """Every item; returns the results (also what bench.json holds)."""
-    use_compiled = compiled.AVAILABLE and not args.numpy
+    engine = Engine.NUMBA if compiled.AVAILABLE and not args.numpy else Engine.NUMPY
     started = time.perf_counter()
     log(f"simulating {args.scans} Hokuyo-class scans ...")
     workload = hokuyo_scans(args.scans)
     results: dict[str, Any] = {
         "machine": machine(),
-        "engine": "numba" if use_compiled else "numpy",
+        "engine": engine,
         "repeats": args.repeats,
         "workload": workload.as_dict(),
         "targets": TARGETS,
@@ -93,13 +95,13 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     log("0. beside the C reference mapper and OctoMap, on the same scans ...")
     results["native"] = native_item(args, workload, log)
     log("1. per-scan update, filter on and off ...")
-    results["throughput"] = core.throughput(workload, args.repeats, use_compiled)
+    results["throughput"] = core.throughput(workload, args.repeats, engine)
     log("2. and 5. map size and memory ...")
-    results["map_size"] = core.map_size(workload, args.repeats, use_compiled)
+    results["map_size"] = core.map_size(workload, args.repeats, engine)
     log("3. building OccupancyGrid messages ...")
-    results["publishing"] = core.publishing(workload, max(args.repeats, 5), use_compiled)
+    results["publishing"] = core.publishing(workload, max(args.repeats, 5), engine)
     log("6. real logs ...")
-    results["real_data"] = core.real_logs(args.datasets, use_compiled, log)
+    results["real_data"] = core.real_logs(args.datasets, engine, log)
     if args.live_seconds > 0:
         log(f"4. the node fed 40 Hz scans for {args.live_seconds:g} s ...")
         try:

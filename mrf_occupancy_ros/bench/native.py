@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core.config import MapperConfig
 from ..core.grid import CellBox
-from ..core.mapper import MapperConfig, OnlineMapper
+from ..core.mapper import OnlineMapper
 from ..core.scan import LaserScan, Pose2D
 from ..core.sensor_model import SensorModel
 

@@ -1,40 +1,44 @@
-"""Applying one scan's cells to the mapper's layers: the per-scan hot path of eq. 19.
+"""Writing the mapper's layers: the per-scan hot path of eq. 19, and the refreshes after a
+configuration change. This is the only module that writes the layers (mapper.LAYERS).
 
-For the cells c of a ScanCells with update D (grid layers as in mapper.LAYERS):
+For the cells c of a ScanCells with update D:
 
 1. L[c] += D[c] (with clamping, L[c] = clip(L[c] + D[c]) and the change actually made is
-   what is filtered), observed[c] = True, raw_values[c] refreshed;
+   what is filtered: ``clamped_sum``), observed[c] = True, raw_values[c] refreshed;
 2. every cell t within the kernel radius of a scan cell gets F[t] += float32(S[t]) with
    S[t] = sum over taps (a, b) in C order of v_n[a, b] * D_applied[t + (a - r, b - r)]
    in float64 (a correlation, like filtering.filter_update), filtered_known[t] = True and
    filtered_values[t] refreshed. So F += v_n (*) D touches only the scan's cells and their
    kernel neighbourhood, never the rest of the scan's bounding box.
 3. filtered_values shows the filter mode's log-odds G (filter_modes): F itself (linear)
-   or the gated map, which also depends on L within 1 cell, so its values are refreshed
-   within filter_modes.value_radius (max(r, 1)) of the scan's cells.
+   or a map that also depends on L near the cell, so its values are refreshed within
+   filter_modes.value_radius of the scan's cells.
 
 Two engines do exactly the same float operations in the same order per cell, so their
 maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells,
-which implements the ``linear`` and ``gated`` modes (COMPILED_FILTER_MODES); a rule of
-another mode (``edge``) always takes the numpy path.
-The grid must already hold the scan's box dilated by the kernel radius.
+which implements the modes of COMPILED_FILTER_MODES; a rule of another mode always takes
+the numpy path. Kernels larger than filtering.DIRECT_MAX_TAPS are applied to the scan's
+whole box by FFT instead (``apply_dense``). The grid must already hold the scan's box
+dilated by the rule's value radius.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cached_property
 from types import ModuleType
 
 import numpy as np
 
+from .config import MapperConfig
 from .conversions import log_odds, occupancy_values
-from .filter_modes import GateThresholds, gate_thresholds, published_at, value_radius
-from .grid import CellBox
-from .sensor_model import ScanCells
+from .filter_modes import GateThresholds, gate_thresholds, published_at, published_log_odds, value_radius
+from .filtering import dilate_known, filter_map, filter_update
+from .grid import CellBox, box_slices
+from .modes import FilterMode, OutputMode
+from .sensor_model import ScanCells, ScanUpdate
 
-COMPILED_FILTER_MODES = ("linear", "gated")
+COMPILED_FILTER_MODES = frozenset({FilterMode.LINEAR, FilterMode.GATED})
 """The filter modes compiled.apply_cells implements; a rule of any other mode is applied by
 the numpy reference, whatever the engine."""
 FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
@@ -44,34 +48,66 @@ _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names 
 
 @dataclass(frozen=True)
 class UpdateRule:
-    """What a scan does to the layers: the kernel, whether F is kept, clamping, values and
-    the filter mode (``l_occ``: the sensor's hit log-odds, for the gated mode)."""
+    """What a scan does to the layers under one configuration and kernel, with every
+    threshold derived once (``UpdateRule.of``). Log-odds bounds are float32, as both
+    engines compare them."""
 
     kernel: np.ndarray  # float64 v_n, odd square
-    filter_enabled: bool = True
-    clamp: tuple[float, float] | None = None  # (clamp_min, clamp_max) of L, log-odds
-    output_mode: str = "trinary"
-    occupied_thresh: float = 0.65
-    free_thresh: float = 0.25
-    filter_mode: str = "linear"
-    l_occ: float = log_odds(0.9)
+    filter_enabled: bool
+    clamp: tuple[np.float32, np.float32] | None  # (clamp_min, clamp_max) of L
+    output_mode: OutputMode
+    occupied_thresh: float
+    free_thresh: float
+    filter_mode: FilterMode
+    gate: GateThresholds  # the gated and edge modes' bounds (filter_modes)
+    free_below: np.float32  # a trinary value is free below this log-odds
 
-    @cached_property
-    def gate(self) -> GateThresholds:
-        """The gated mode's bounds (filter_modes)."""
-        return gate_thresholds(self.occupied_thresh, self.l_occ, self.clamp[0] if self.clamp else None)
+    @classmethod
+    def of(cls, config: MapperConfig, kernel: np.ndarray) -> UpdateRule:
+        output, bounds = config.output, config.clamp_bounds
+        return cls(
+            kernel=kernel,
+            filter_enabled=config.filter_enabled,
+            clamp=None if bounds is None else (np.float32(bounds[0]), np.float32(bounds[1])),
+            output_mode=output.output_mode,
+            occupied_thresh=output.occupied_thresh,
+            free_thresh=output.free_thresh,
+            filter_mode=config.filter.filter_mode,
+            gate=gate_thresholds(
+                output.occupied_thresh, config.sensor.l_occ, None if bounds is None else bounds[0]
+            ),
+            free_below=np.float32(log_odds(output.free_thresh)),
+        )
+
+    @property
+    def radius(self) -> int:
+        return self.kernel.shape[0] // 2
 
     @property
     def value_radius(self) -> int:
-        return value_radius(self.filter_mode, self.kernel.shape[0] // 2)
+        """Cells farther than this from a scan's cells keep their published value."""
+        return value_radius(self.filter_mode, self.radius)
 
-    def published(self, layers: Mapping[str, np.ndarray], width: int, cells: np.ndarray) -> np.ndarray:
-        """The filter mode's log-odds G at flat grid indices ``cells`` (filter_modes)."""
-        names = ("raw", "filtered", "observed")
-        return published_at(
-            self.filter_mode, cells, *(_flat(layers[name]) for name in names), width,
-            self.gate, self.kernel,
+    @property
+    def compiled(self) -> bool:
+        """Whether compiled.apply_cells implements this rule's filter mode."""
+        return self.filter_mode in COMPILED_FILTER_MODES
+
+    def switches_and_bounds(self) -> tuple[tuple[bool, ...], tuple[np.float32, ...]]:
+        """compiled.apply_cells' ``switches`` and ``bounds``."""
+        clamp_min, clamp_max = self.clamp or (np.float32(0.0), np.float32(0.0))
+        gate = self.gate
+        switches = (
+            bool(self.filter_enabled),
+            self.clamp is not None,
+            self.output_mode == OutputMode.TRINARY,
+            self.filter_mode == FilterMode.GATED,
+        )
+        bounds = (
+            clamp_min, clamp_max, gate.occupied_above, self.free_below,
+            gate.confident_above, gate.seen_free_below, gate.kept_floor,
         )  # fmt: skip
+        return switches, bounds
 
     def values(self, log_odds_values: np.ndarray, known: np.ndarray | None = None) -> np.ndarray:
         """OccupancyGrid values (conversions.occupancy_values); every cell known by default."""
@@ -80,6 +116,15 @@ class UpdateRule:
         return occupancy_values(
             log_odds_values, known, self.output_mode, self.occupied_thresh, self.free_thresh
         )
+
+
+def clamped_sum(old: np.ndarray, delta: np.ndarray, clamp: tuple[np.float32, np.float32] | None):
+    """(L + D, clipped to ``clamp`` if given; the change actually made), in float32. The one
+    clamp rule of the numpy engine (compiled.apply_cells does the same per cell)."""
+    if clamp is None:
+        return old + delta, delta
+    new = np.clip(old + delta, clamp[0], clamp[1])
+    return new, new - old
 
 
 def _flat(layer: np.ndarray) -> np.ndarray:
@@ -104,41 +149,32 @@ def apply_cells(
     kernels: ModuleType | None = None,
 ) -> None:
     """Apply one scan's cells to the layers (see the module docstring) with the compiled
-    ``kernels`` (engine.kernels()) for the filter modes they implement
-    (COMPILED_FILTER_MODES), else the numpy reference."""
-    if kernels is None or rule.filter_mode not in COMPILED_FILTER_MODES:
+    ``kernels`` (engine.kernels()) if they implement the rule's mode, else the numpy reference."""
+    if kernels is None or not rule.compiled:
         apply_cells_numpy(layers, grid_box, cells, rule)
         return
-    box, kernel = cells.box, rule.kernel
-    trinary = rule.output_mode == "trinary"
-    clamp_min, clamp_max = rule.clamp or (0.0, 0.0)
-    gate = rule.gate
-    kernels.apply_cells(
-        cells.index, cells.delta, box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0,
-        grid_box.x0, grid_box.y0, grid_box.x1 - grid_box.x0,
-        *(_flat(layers[name]) for name in FLAT_LAYERS),
-        kernel, rule.filter_enabled, rule.clamp is not None, np.float32(clamp_min), np.float32(clamp_max),
-        trinary, gate.occupied_above, np.float32(log_odds(rule.free_thresh)),
-        rule.filter_mode == "gated", gate.confident_above, gate.seen_free_below, gate.kept_floor,
-    )  # fmt: skip
+    box = cells.box
+    geometry = (
+        box.x0,
+        box.y0,
+        box.x1 - box.x0,
+        box.y1 - box.y0,
+        grid_box.x0,
+        grid_box.y0,
+        grid_box.x1 - grid_box.x0,
+    )
+    flat_layers = tuple(_flat(layers[name]) for name in FLAT_LAYERS)
+    switches, bounds = rule.switches_and_bounds()
+    kernels.apply_cells(cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds)
+    trinary = rule.output_mode == OutputMode.TRINARY
     if not trinary:
         flat = grid_index(cells, grid_box)
         _flat(layers["raw_values"])[flat] = rule.values(_flat(layers["raw"])[flat])
     # The compiled kernel wrote trinary values within the kernel radius; the rest here.
-    if rule.filter_enabled and not (trinary and rule.value_radius == kernel.shape[0] // 2):
+    if rule.filter_enabled and not (trinary and rule.value_radius == rule.radius):
         radius = rule.value_radius
         dilated = kernels.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
         _refresh_filtered_values(layers, grid_box, ScanCells(box.dilated(radius), dilated, _NO_DELTA), rule)
-
-
-def _refresh_filtered_values(
-    layers: Mapping[str, np.ndarray], grid_box: CellBox, targets: ScanCells, rule: UpdateRule
-) -> None:
-    """filtered_values at the cells of ``targets`` (their delta unused) from the layers."""
-    flat = grid_index(targets, grid_box)
-    published = rule.published(layers, grid_box.x1 - grid_box.x0, flat)
-    # Beyond the kernel radius (the gate's margin when r = 0) a target may be unknown.
-    _flat(layers["filtered_values"])[flat] = rule.values(published, _flat(layers["filtered_known"])[flat])
 
 
 def apply_cells_numpy(
@@ -148,20 +184,13 @@ def apply_cells_numpy(
     the scan's box grown by the kernel radius."""
     flat = grid_index(cells, grid_box)
     raw = _flat(layers["raw"])
-    old = raw[flat]
-    if rule.clamp is None:
-        new = old + cells.delta
-        applied = cells.delta
-    else:
-        new = np.clip(old + cells.delta, np.float32(rule.clamp[0]), np.float32(rule.clamp[1]))
-        applied = new - old
+    new, applied = clamped_sum(raw[flat], cells.delta, rule.clamp)
     raw[flat] = new
     _flat(layers["observed"])[flat] = True
     _flat(layers["raw_values"])[flat] = rule.values(new)
     if not rule.filter_enabled:
         return
-    size = rule.kernel.shape[0]
-    radius = size // 2
+    size, radius = rule.kernel.shape[0], rule.radius
     box = cells.box
     wide = box.dilated(radius)
     wide_width = wide.x1 - wide.x0
@@ -181,6 +210,93 @@ def apply_cells_numpy(
     near = rule.value_radius
     targets = ScanCells(wide, local, _NO_DELTA) if near == radius else _within(cells, near)
     _refresh_filtered_values(layers, grid_box, targets, rule)
+
+
+def apply_dense(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, update: ScanUpdate, rule: UpdateRule
+) -> None:
+    """Apply an update over its whole box (D is 0 where ``update.observed`` is False): the
+    path of kernels too large to sum tap by tap, F += v_n (*) D by FFT (filtering)."""
+    rows, cols = box_slices(grid_box, update.box)
+    raw = layers["raw"][rows, cols]
+    raw[...], applied = clamped_sum(raw, update.delta, rule.clamp)
+    layers["observed"][rows, cols] |= update.observed
+    wide_rows, wide_cols = box_slices(grid_box, update.box.dilated(rule.radius))
+    layers["filtered"][wide_rows, wide_cols] += filter_update(applied, rule.kernel)
+    layers["filtered_known"][wide_rows, wide_cols] |= dilate_known(update.observed, rule.radius, pad=True)
+    refresh_values(layers, grid_box, update.box.dilated(rule.value_radius), rule)
+
+
+def refilter(layers: Mapping[str, np.ndarray], grid_box: CellBox, rule: UpdateRule) -> None:
+    """F = v_n (*) L and filtered known recomputed in one pass (after a change of kernel),
+    then every value."""
+    layers["filtered"][...] = filter_map(layers["raw"], rule.kernel)
+    layers["filtered_known"][...] = dilate_known(layers["observed"], rule.radius, pad=False)
+    refresh_values(layers, grid_box, grid_box, rule)
+
+
+def add_layers(
+    layers: Mapping[str, np.ndarray],
+    grid_box: CellBox,
+    other: Mapping[str, np.ndarray],
+    other_box: CellBox,
+) -> None:
+    """Add another map's log-odds layers to these and unite its known cells (the grid must
+    hold ``other_box``); the values are left to refresh_values."""
+    rows, cols = box_slices(grid_box, other_box)
+    layers["raw"][rows, cols] += other["raw"]
+    layers["filtered"][rows, cols] += other["filtered"]
+    layers["observed"][rows, cols] |= other["observed"]
+    layers["filtered_known"][rows, cols] |= other["filtered_known"]
+
+
+def published_over(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, box: CellBox, rule: UpdateRule
+) -> np.ndarray:
+    """The filter mode's log-odds G over ``box`` (within the grid), from the layers within
+    the value radius around it (beyond the grid: unobserved)."""
+    wide = box.dilated(rule.value_radius)
+    outer = CellBox(
+        max(wide.x0, grid_box.x0),
+        max(wide.y0, grid_box.y0),
+        min(wide.x1, grid_box.x1),
+        min(wide.y1, grid_box.y1),
+    )
+    rows, cols = box_slices(grid_box, outer)
+    published = published_log_odds(
+        rule.filter_mode,
+        layers["raw"][rows, cols],
+        layers["filtered"][rows, cols],
+        layers["observed"][rows, cols],
+        rule.gate,
+        kernel=rule.kernel,
+    )
+    return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
+
+
+def refresh_values(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, box: CellBox, rule: UpdateRule
+) -> None:
+    """raw_values and filtered_values over ``box`` (within the grid) from the other layers."""
+    rows, cols = box_slices(grid_box, box)
+    layers["raw_values"][rows, cols] = rule.values(layers["raw"][rows, cols], layers["observed"][rows, cols])
+    layers["filtered_values"][rows, cols] = rule.values(
+        published_over(layers, grid_box, box, rule), layers["filtered_known"][rows, cols]
+    )
+
+
+def _refresh_filtered_values(
+    layers: Mapping[str, np.ndarray], grid_box: CellBox, targets: ScanCells, rule: UpdateRule
+) -> None:
+    """filtered_values at the cells of ``targets`` (their delta unused) from the layers."""
+    flat = grid_index(targets, grid_box)
+    names = ("raw", "filtered", "observed")
+    published = published_at(
+        rule.filter_mode, flat, *(_flat(layers[name]) for name in names), grid_box.x1 - grid_box.x0,
+        rule.gate, rule.kernel,
+    )  # fmt: skip
+    # Beyond the kernel radius (the gate's margin when r = 0) a target may be unknown.
+    _flat(layers["filtered_values"])[flat] = rule.values(published, _flat(layers["filtered_known"])[flat])
 
 
 def _within(cells: ScanCells, radius: int) -> ScanCells:

@@ -219,25 +219,30 @@ def _trinary(log_odds: np.float32, occupied_above: np.float32, free_below: np.fl
 
 @_jit
 def apply_cells(
-    index: np.ndarray, delta: np.ndarray, box_x0: int, box_y0: int, width: int, height: int,
-    grid_x0: int, grid_y0: int, grid_width: int,
-    raw: np.ndarray, observed: np.ndarray, raw_values: np.ndarray,
-    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
-    kernel: np.ndarray, filter_enabled: bool, clamp: bool, clamp_min: np.float32, clamp_max: np.float32,
-    trinary: bool, occupied_above: np.float32, free_below: np.float32,
-    gated: bool, confident_above: np.float32, seen_free_below: np.float32, kept_floor: np.float32,
+    index: np.ndarray, delta: np.ndarray, geometry: tuple, layers: tuple, kernel: np.ndarray,
+    switches: tuple, bounds: tuple,
 ) -> None:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
     v_n (*) D to F (see the module docstring). With ``trinary`` the raw values of the scan's
     cells are written, and the filtered ones within the kernel radius (of the gated map with
     ``gated``; with r = 0 the caller writes those again, as it does with scale output).
-    Layers are flat (row-major) views of the grid's arrays, ``grid_width`` cells a row.
+
+    The arguments as cell_update.UpdateRule and apply_cells pack them: ``geometry`` the
+    scan box and the grid in cells (box_x0, box_y0, width, height, grid_x0, grid_y0,
+    grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
+    ``switches`` (filter_enabled, clamp, trinary, gated); ``bounds`` the float32 log-odds
+    (clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below,
+    kept_floor).
 
     One sweep over the target rows y. Source row y + r enters: its cells are added to L and
     their D kept dense in a ring of the 2r + 1 source rows around y (rows beyond the box
     are zero, and adding their zero products changes no sum), with a bitmap per ring slot
     of the target columns within r of the row's cells. The target row's cells are the
     union of the slots' bitmaps, taken run by run."""
+    box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width = geometry
+    raw, observed, raw_values, filtered, filtered_known, filtered_values = layers
+    filter_enabled, clamp, trinary, gated = switches
+    clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below, kept_floor = bounds
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
     size = kernel.shape[0]
     radius = size // 2
@@ -508,11 +513,9 @@ def warm_up() -> None:
     delta = np.where(occupied, np.float32(1.0), np.float32(-1.0)).astype(np.float32)
     one = np.float32(1.0)
     kernel = np.full((3, 3), 0.1)
-    apply_cells(
-        index, delta, 0, 0, 3, 2, -1, -1, 5,
-        layer32, flags, values, layer32.copy(), flags.copy(), values.copy(),
-        kernel, True, False, -one, one, True, one, -one, True, one, -one, one,
-    )  # fmt: skip
+    layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy())
+    bounds = (-one, one, one, -one, one, -one, one)
+    apply_cells(index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True), bounds)
     dilated_cells(index, 3, 2, 1)
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]
     walk_rays(np.array([0.5, 0.5]), np.array([[2.5, 1.5]]), np.array([True]), 0, 1, 0, 0, 3, *bitmaps[:2])

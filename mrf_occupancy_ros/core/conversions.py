@@ -15,8 +15,9 @@ import math
 
 import numpy as np
 
+from .modes import OutputMode
+
 UNKNOWN = -1
-OUTPUT_MODES = ("trinary", "scale")
 
 
 def log_odds(p: float) -> float:
@@ -41,19 +42,18 @@ def validate_thresholds(occupied_thresh: float, free_thresh: float) -> None:
 def occupancy_values(
     log_odds_values: np.ndarray,
     known: np.ndarray,
-    mode: str = "trinary",
+    mode: OutputMode | str = OutputMode.TRINARY,
     occupied_thresh: float = 0.65,
     free_thresh: float = 0.25,
 ) -> np.ndarray:
     """OccupancyGrid int8 values of log-odds cells; ``known`` False gives -1."""
-    if mode == "trinary":
+    mode = OutputMode.of(mode)
+    if mode == OutputMode.TRINARY:
         validate_thresholds(occupied_thresh, free_thresh)
         values = np.full(log_odds_values.shape, UNKNOWN, dtype=np.int8)
         values[log_odds_values > log_odds(occupied_thresh)] = 100
         values[log_odds_values < log_odds(free_thresh)] = 0
-    elif mode == "scale":
-        values = np.rint(100.0 * probability(log_odds_values)).astype(np.int8)
     else:
-        raise ValueError(f"output mode must be one of {OUTPUT_MODES}, got {mode!r}")
+        values = np.rint(100.0 * probability(log_odds_values)).astype(np.int8)
     values[~known] = UNKNOWN
     return values

@@ -39,8 +39,8 @@ recomputation equals the online result, and G_i depends on cells within 1 of i: 
 scan, only cells within max(r, 1) of the scan's cells can change (``value_radius``; in the
 edge mode max(r + 1, 2), filter_edge).
 ``published_log_odds`` computes G over whole arrays (the batch reference), and
-``published_at`` at listed cells of the grid's flat layers (the per-scan numpy path;
-compiled.apply_cells does the same float32 comparisons).
+``published_at`` at listed cells of the grid's flat layers (the per-scan numpy path); both
+decide K with ``kept_at``, and compiled.apply_cells does the same float32 comparisons.
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .conversions import log_odds
+from .modes import FilterMode
 
-FILTER_MODES = ("linear", "gated", "edge")
 CONFIDENCE_MARGIN = 1e-3
 """Relative margin m beyond l_occ that a confident (or seen-free) cell's log-odds must pass."""
 NEIGHBOUR_OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
@@ -69,16 +69,11 @@ class GateThresholds(NamedTuple):
     kept_floor: np.float32  # t+, the least float32 above t_occ
 
 
-def validate_filter_mode(mode: str) -> None:
-    if mode not in FILTER_MODES:
-        raise ValueError(f"filter mode must be one of {FILTER_MODES}, got {mode!r}")
-
-
 def value_radius(mode: str, kernel_radius: int) -> int:
     """Cells farther than this from a scan's cells keep their published value."""
-    if mode == "edge":  # S of a neighbour reads F there and L within 1 of it
+    if mode == FilterMode.EDGE:  # S of a neighbour reads F there and L within 1 of it
         return max(kernel_radius + 1, 2)
-    return kernel_radius if mode == "linear" else max(kernel_radius, 1)
+    return kernel_radius if mode == FilterMode.LINEAR else max(kernel_radius, 1)
 
 
 def gate_thresholds(occupied_thresh: float, l_occ: float, clamp_min: float | None = None) -> GateThresholds:
@@ -108,10 +103,10 @@ def published_log_odds(
     ``line_test`` False keeps every weak hit with an occupied neighbour (the rule before the
     line test, which filter_study still measures); ``kernel``: v_n of the edge mode's
     average (default: the paper's 3 x 3)."""
-    validate_filter_mode(mode)
-    if mode == "linear":
+    mode = FilterMode.of(mode)
+    if mode == FilterMode.LINEAR:
         return filtered.copy()
-    if mode == "edge":
+    if mode == FilterMode.EDGE:
         from .filter_edge import edge_log_odds  # imported here: filter_edge builds on this module
 
         return edge_log_odds(raw, filtered, observed, gate, kernel, line_test)
@@ -122,32 +117,14 @@ def published_log_odds(
 def kept_mask(
     raw: np.ndarray, observed: np.ndarray, gate: GateThresholds, line_test: bool = True
 ) -> np.ndarray:
-    """K over whole layers: the raw-occupied cells the gate keeps (see the module docstring)."""
-    occupied = observed & (raw > gate.occupied_above)
-    confident = occupied & (raw > gate.confident_above)
+    """K over whole layers: kept_at on every raw-occupied cell, the layers padded by one
+    unobserved cell (neither occupied nor seen free) so that every cell has 8 neighbours."""
     rows, cols = raw.shape
-    # Padded by one cell: beyond the arrays is unobserved (not occupied, not seen free).
-    padded = {
-        "occupied": np.pad(occupied, 1),
-        "confident": np.pad(confident, 1),
-        "not_seen_free": np.pad(~observed | (raw >= gate.seen_free_below), 1, constant_values=True),
-    }
-
-    def at(name: str, dy: int, dx: int) -> np.ndarray:
-        """Layer ``name`` at (y + dy, x + dx) for every cell (y, x)."""
-        return padded[name][1 + dy : 1 + dy + rows, 1 + dx : 1 + dx + cols]
-
-    touches_occupied = np.zeros_like(occupied)
-    touches_confident = np.zeros_like(occupied)
-    for dy, dx in NEIGHBOUR_OFFSETS:
-        touches_occupied |= at("occupied", dy, dx)
-        touches_confident |= at("confident", dy, dx)
-    if line_test:
-        continues_a_line = np.zeros_like(occupied)
-        for dy, dx in LINE_OFFSETS:
-            continues_a_line |= at("not_seen_free", dy, dx) & at("not_seen_free", -dy, -dx)
-        touches_occupied &= continues_a_line
-    return occupied & (confident | touches_confident | touches_occupied)
+    padded_raw, padded_observed = np.pad(raw, 1).reshape(-1), np.pad(observed, 1).reshape(-1)
+    candidates = np.flatnonzero(padded_observed & (padded_raw > gate.occupied_above))
+    kept = np.zeros(padded_raw.size, dtype=bool)
+    kept[candidates] = kept_at(candidates, padded_raw, padded_observed, cols + 2, gate, line_test)
+    return kept.reshape(rows + 2, cols + 2)[1:-1, 1:-1]
 
 
 def published_at(
@@ -166,9 +143,9 @@ def published_at(
     value_radius around each scan), so the neighbours of a raw-occupied cell are in it.
     """
     value = filtered[cells]
-    if mode == "linear":
+    if mode == FilterMode.LINEAR:
         return value
-    if mode == "edge":
+    if mode == FilterMode.EDGE:
         from .filter_edge import edge_at  # imported here: filter_edge builds on this module
 
         return edge_at(cells, raw, filtered, observed, width, gate, kernel)
@@ -179,10 +156,16 @@ def published_at(
 
 
 def kept_at(
-    candidates: np.ndarray, raw: np.ndarray, observed: np.ndarray, width: int, gate: GateThresholds
+    candidates: np.ndarray,
+    raw: np.ndarray,
+    observed: np.ndarray,
+    width: int,
+    gate: GateThresholds,
+    line_test: bool = True,
 ) -> np.ndarray:
     """Whether each of ``candidates`` (flat indices of observed raw-occupied cells, at least
-    1 cell inside the grid) is in K."""
+    1 cell inside the grid) is in K: the gate rule of the numpy engine (compiled._kept is
+    the same rule, per cell)."""
     kept = raw[candidates] > gate.confident_above
     supported = np.zeros_like(kept)
     not_seen_free = {}  # by offset: each candidate's neighbour there is not seen free
@@ -193,6 +176,8 @@ def kept_at(
         supported |= occupied_there
         kept |= occupied_there & (log_odds_there > gate.confident_above)
         not_seen_free[dy, dx] = ~seen | (log_odds_there >= gate.seen_free_below)
+    if not line_test:
+        return kept | supported
     continues_a_line = np.zeros_like(kept)
     for dy, dx in LINE_OFFSETS:
         continues_a_line |= not_seen_free[dy, dx] & not_seen_free[-dy, -dx]

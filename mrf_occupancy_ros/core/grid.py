@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-class MapCapacityError(Exception):
-    """Holding the requested cells would make the map larger than ``max_cells``."""
+from ..errors import MapCapacityError
 
 
 @dataclass(frozen=True)
@@ -41,6 +39,11 @@ class CellBox:
 
     def contains(self, other: CellBox) -> bool:
         return self.x0 <= other.x0 and self.y0 <= other.y0 and other.x1 <= self.x1 and other.y1 <= self.y1
+
+
+def box_slices(outer: CellBox, box: CellBox) -> tuple[slice, slice]:
+    """Array (row, col) slices of ``box`` in arrays covering ``outer`` (global cell indices)."""
+    return slice(box.y0 - outer.y0, box.y1 - outer.y0), slice(box.x0 - outer.x0, box.x1 - outer.x0)
 
 
 @dataclass(frozen=True)
@@ -87,10 +90,7 @@ class GrowingGrid:
 
     def slices(self, box: CellBox) -> tuple[slice, slice]:
         """Array (row, col) slices of a box inside the grid."""
-        return (
-            slice(box.y0 - self.box.y0, box.y1 - self.box.y0),
-            slice(box.x0 - self.box.x0, box.x1 - self.box.x0),
-        )
+        return box_slices(self.box, box)
 
     def growth_for(self, box: CellBox) -> CellBox | None:
         """The window the grid would grow to for ``box`` (None if it already fits).

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .modes import KernelMode
+
 NEIGHBOUR_COUNT = 8
 """n_n: neighbours of a cell in the second-order neighbourhood system (Fig. 1)."""
 
@@ -105,10 +107,8 @@ def kernel_radius(kernel: np.ndarray) -> int:
     return kernel.shape[0] // 2
 
 
-def make_kernel(mode: str, size: int, sigma2: float, eps: float = 1e-3) -> np.ndarray:
-    """Kernel by name: ``paper`` (mrf_kernel(size, sigma2)) or ``exact``."""
-    if mode == "paper":
+def make_kernel(mode: KernelMode | str, size: int, sigma2: float, eps: float = 1e-3) -> np.ndarray:
+    """Kernel by mode: ``paper`` (mrf_kernel(size, sigma2)) or ``exact``."""
+    if KernelMode.of(mode) == KernelMode.PAPER:
         return mrf_kernel(size, sigma2)
-    if mode == "exact":
-        return exact_kernel(sigma2, eps)
-    raise ValueError(f"kernel mode must be 'paper' or 'exact', got {mode!r}")
+    return exact_kernel(sigma2, eps)

@@ -2,9 +2,9 @@
 
 Per scan with update D (sensor_model): L += D and F += v_n (*) D, touching only the cells
 the scan observed (and their kernel neighbourhood for F), never the rest of its bounding
-box or of the map (cell_update). With clamping, the change actually applied to L is what
-is filtered, so F == v_n (*) L holds at all times. Kernels larger than 7 x 7 (the exact
-kernel) are applied to the scan's box by FFT instead.
+box or of the map (cell_update, the one writer of the layers). With clamping, the change
+actually applied to L is what is filtered, so F == v_n (*) L holds at all times. Kernels
+larger than 7 x 7 (the exact kernel) are applied to the scan's box by FFT instead.
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
@@ -12,32 +12,37 @@ refreshed only where a scan changed them, so publishing is a copy. The filtered 
 show the filter mode's log-odds (filter_modes): F (``linear``), the ``gated`` map, which
 keeps confident raw obstacles and structures that F would erode, or the ``edge`` map (the
 filter with its cliques cut at structures' edges); they are refreshed within ``margin``
-(max(r, 1) unless linear) of the cells a scan observed. The compiled engine is used for the
-modes it implements (cell_update.COMPILED_FILTER_MODES), the numpy reference otherwise.
+(filter_modes.value_radius) of the cells a scan observed.
+
+The per-scan rule (cell_update.UpdateRule: kernel, thresholds, modes) is built once per
+configuration; the engine is the configuration's ``engine``: the compiled kernels for the
+modes they implement once loaded (engine), the numpy reference otherwise.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from types import ModuleType
 
 import numpy as np
 
+from ..errors import MapCapacityError, Reason, ScanRejected
 from . import engine
-from .cell_update import UpdateRule, apply_cells
-from .conversions import OUTPUT_MODES, occupancy_values, validate_thresholds
-from .filter_modes import (
-    GateThresholds,
-    gate_thresholds,
-    published_log_odds,
-    validate_filter_mode,
-    value_radius,
+from .cell_update import (
+    UpdateRule,
+    add_layers,
+    apply_cells,
+    apply_dense,
+    published_over,
+    refilter,
+    refresh_values,
 )
-from .filtering import DIRECT_MAX_TAPS, dilate_known, filter_map, filter_update
-from .grid import CellBox, GrowingGrid, Layer, MapCapacityError
-from .kernel import make_kernel
-from .scan import MAP_TOO_LARGE, LaserScan, Pose2D, ScanRejected, validate_pose, validate_scan
-from .sensor_model import ScanCells, ScanUpdate, SensorModel, beam_ends, scan_cells
+from .config import FilterConfig, MapperConfig, OutputConfig
+from .filtering import DIRECT_MAX_TAPS
+from .grid import CellBox, GrowingGrid, Layer
+from .modes import Engine
+from .scan import LaserScan, Pose2D, validate_pose, validate_scan
+from .sensor_model import ScanCells, ScanUpdate, beam_ends, scan_cells
 
 LAYERS = {
     "raw": Layer(np.float32, 0.0),  # L, log-odds
@@ -47,68 +52,6 @@ LAYERS = {
     "raw_values": Layer(np.int8, -1),  # OccupancyGrid values of L
     "filtered_values": Layer(np.int8, -1),  # OccupancyGrid values of F
 }
-
-
-@dataclass(frozen=True)
-class FilterConfig:
-    """Which kernel v_n: ``paper`` (n_v = size) or ``exact`` (cut at 1 - exact_eps mass),
-    and what the filtered map shows: ``filter_mode`` (filter_modes.FILTER_MODES)."""
-
-    mode: str = "paper"
-    size: int = 3
-    sigma2: float = 0.25
-    exact_eps: float = 1e-3
-    filter_mode: str = "linear"
-
-    def __post_init__(self) -> None:
-        validate_filter_mode(self.filter_mode)
-
-    def kernel(self) -> np.ndarray:
-        return make_kernel(self.mode, self.size, self.sigma2, self.exact_eps)
-
-
-@dataclass(frozen=True)
-class OutputConfig:
-    """How log-odds become OccupancyGrid values (see conversions)."""
-
-    mode: str = "trinary"
-    occupied_thresh: float = 0.65
-    free_thresh: float = 0.25
-
-    def __post_init__(self) -> None:
-        if self.mode not in OUTPUT_MODES:
-            raise ValueError(f"output mode must be one of {OUTPUT_MODES}, got {self.mode!r}")
-        validate_thresholds(self.occupied_thresh, self.free_thresh)
-
-
-@dataclass(frozen=True)
-class MapperConfig:
-    """Everything that shapes the maps. Resolution in metres per cell.
-
-    ``filter_enabled`` False keeps only the raw map: F, filtered known and the filtered
-    values stay empty (used to measure what the filter costs).
-    """
-
-    resolution: float = 0.05
-    sensor: SensorModel = field(default_factory=SensorModel)
-    filter: FilterConfig = field(default_factory=FilterConfig)
-    output: OutputConfig = field(default_factory=OutputConfig)
-    clamp: bool = False
-    clamp_min: float = -2.0
-    clamp_max: float = 3.5
-    max_cells: int = 100_000_000
-    grow_chunk: int = 64
-    filter_enabled: bool = True
-
-    def __post_init__(self) -> None:
-        if self.clamp and not self.clamp_min < 0.0 < self.clamp_max:
-            raise ValueError(f"need clamp_min < 0 < clamp_max, got {self.clamp_min}, {self.clamp_max}")
-
-    @property
-    def gate(self) -> GateThresholds:
-        """The gated mode's bounds for these thresholds, sensor and clamping (filter_modes)."""
-        clamp_min = self.clamp_min if self.clamp else None
-        return gate_thresholds(self.output.occupied_thresh, self.sensor.l_occ, clamp_min)
 
 
 @dataclass(frozen=True)
@@ -126,14 +69,13 @@ class OnlineMapper:
         self.config = config or MapperConfig()
         self.grid = GrowingGrid(self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk)
         self.kernel = self.config.filter.kernel()
+        self.rule = UpdateRule.of(self.config, self.kernel)
+        """What a scan does to the layers (built again by set_filter and set_output)."""
         self.revision = 0  # incremented whenever any cell value may have changed
-        self.use_compiled = True
-        """Map with the numba kernels when the engine has them (bit-identical to numpy)."""
         self.compiled_scans = 0
         """Scans integrated by the compiled kernels (the others by the numpy engine)."""
-        self._rule: UpdateRule | None = None
-        self._rule_for: tuple[MapperConfig | None, np.ndarray | None] = (None, None)
-        engine.kernels()  # loads them now, unless a background load was started
+        if self.config.engine == Engine.NUMBA:
+            engine.kernels()  # loads them now, unless a background load was started
 
     # -- geometry -------------------------------------------------------------------
     @property
@@ -157,7 +99,7 @@ class OnlineMapper:
     @property
     def margin(self) -> int:
         """Cells around a scan's cells whose filtered values the scan may change."""
-        return value_radius(self.config.filter.filter_mode, self.radius)
+        return self.rule.value_radius
 
     # -- layers ---------------------------------------------------------------------
     @property
@@ -190,8 +132,8 @@ class OnlineMapper:
     def insert_scan(self, scan: LaserScan, laser_pose: Pose2D) -> InsertResult:
         """Integrate one scan taken from ``laser_pose`` (the laser in the map frame).
 
-        Raises ScanRejected, leaving both maps unchanged, for a bad scan or pose or a scan
-        that would grow the map past max_cells.
+        Raises ScanRejected (a bad scan, or one that would grow the map past max_cells) or
+        PoseRejected (a bad pose), leaving both maps unchanged.
         """
         validate_scan(scan)
         validate_pose(laser_pose)
@@ -201,7 +143,7 @@ class OnlineMapper:
         try:
             self.grid.ensure(beams.box.dilated(self.margin))
         except MapCapacityError as error:
-            raise ScanRejected(MAP_TOO_LARGE, str(error)) from None
+            raise ScanRejected(Reason.MAP_TOO_LARGE, str(error)) from None
         kernels = self._kernels()
         self.compiled_scans += kernels is not None
         cells = scan_cells(beams, self.config.sensor, kernels)
@@ -214,59 +156,23 @@ class OnlineMapper:
         return self._apply_cells(cells, self._kernels()) if self._sparse else self._apply_dense(update)
 
     def _kernels(self) -> ModuleType | None:
-        """The engine's compiled kernels if this mapper uses them and they are loaded."""
-        return engine.kernels() if self.use_compiled else None
+        """The compiled kernels if the configured engine is numba and they are loaded."""
+        return engine.kernels() if self.config.engine == Engine.NUMBA else None
 
     @property
     def _sparse(self) -> bool:
         """Updates touch only the scan's cells (else: its whole box, by FFT)."""
         return self.kernel.size <= DIRECT_MAX_TAPS or not self.config.filter_enabled
 
-    @property
-    def rule(self) -> UpdateRule:
-        """What a scan does to the layers under the current configuration and kernel
-        (built again only after set_filter or set_output)."""
-        config_for, kernel_for = self._rule_for
-        if self._rule is None or config_for is not self.config or kernel_for is not self.kernel:
-            config, output = self.config, self.config.output
-            self._rule = UpdateRule(
-                self.kernel,
-                config.filter_enabled,
-                (config.clamp_min, config.clamp_max) if config.clamp else None,
-                output.mode,
-                output.occupied_thresh,
-                output.free_thresh,
-                config.filter.filter_mode,
-                config.sensor.l_occ,
-            )
-            self._rule_for = (self.config, self.kernel)
-        return self._rule
-
     def _apply_cells(self, cells: ScanCells, kernels: ModuleType | None) -> InsertResult:
-        rule = self.rule
-        apply_cells(self.grid.layers, self.grid.box, cells, rule, kernels)
+        apply_cells(self.grid.layers, self.grid.box, cells, self.rule, kernels)
         self.revision += 1
         return InsertResult(int(cells.index.size), cells.box.dilated(self.margin))
 
     def _apply_dense(self, update: ScanUpdate) -> InsertResult:
-        rows, cols = self.grid.slices(update.box)
-        raw = self.raw[rows, cols]
-        if self.config.clamp:
-            clamped = np.clip(raw + update.delta, self.config.clamp_min, self.config.clamp_max)
-            applied = clamped - raw
-            raw[...] = clamped
-        else:
-            applied = update.delta
-            raw += applied
-        self.observed[rows, cols] |= update.observed
-        wide = update.box.dilated(self.radius)
-        wide_rows, wide_cols = self.grid.slices(wide)
-        self.filtered[wide_rows, wide_cols] += filter_update(applied, self.kernel)
-        self.filtered_known[wide_rows, wide_cols] |= dilate_known(update.observed, self.radius, pad=True)
-        changed = update.box.dilated(self.margin)
-        self._refresh_values(changed)
+        apply_dense(self.grid.layers, self.grid.box, update, self.rule)
         self.revision += 1
-        return InsertResult(int(np.count_nonzero(update.observed)), changed)
+        return InsertResult(int(np.count_nonzero(update.observed)), update.box.dilated(self.margin))
 
     def set_filter(self, filter_config: FilterConfig) -> None:
         """Use another kernel: F is recomputed from L in one pass (F == v_n (*) L); with
@@ -275,25 +181,41 @@ class OnlineMapper:
         Raises ValueError (bad parameters) or MapCapacityError, changing nothing.
         """
         kernel = filter_config.kernel()
+        config = replace(self.config, filter=filter_config)
+        rule = UpdateRule.of(config, kernel)
         observed_box = self._observed_box()
-        margin = value_radius(filter_config.filter_mode, kernel.shape[0] // 2)
         if observed_box is not None:
-            self.grid.ensure(observed_box.dilated(margin))
+            self.grid.ensure(observed_box.dilated(rule.value_radius))
         same_kernel = replace(filter_config, filter_mode=self.config.filter.filter_mode) == self.config.filter
-        self.kernel = kernel
-        self.config = replace(self.config, filter=filter_config)
-        if not self.config.filter_enabled:
+        self.config, self.kernel, self.rule = config, kernel, rule
+        if not config.filter_enabled:
             return
-        if not same_kernel:
-            self.grid["filtered"][...] = filter_map(self.raw, kernel)
-            self.grid["filtered_known"][...] = dilate_known(self.observed, self.radius, pad=False)
-        self._refresh_values(self.grid.box)
+        if same_kernel:
+            refresh_values(self.grid.layers, self.grid.box, self.grid.box, rule)
+        else:
+            refilter(self.grid.layers, self.grid.box, rule)
         self.revision += 1
 
     def set_output(self, output: OutputConfig) -> None:
         """Use another OccupancyGrid value mapping; all values are recomputed."""
         self.config = replace(self.config, output=output)
-        self._refresh_values(self.grid.box)
+        self.rule = UpdateRule.of(self.config, self.kernel)
+        refresh_values(self.grid.layers, self.grid.box, self.grid.box, self.rule)
+        self.revision += 1
+
+    def set_engine(self, engine_choice: Engine) -> None:
+        """Map the next scans with another engine (the maps are the same, bit for bit)."""
+        self.config = replace(self.config, engine=engine_choice)
+
+    def add(self, other: OnlineMapper) -> None:
+        """This map += ``other``: raw and filtered log-odds summed, known cells united, every
+        value recomputed. Exact for mappers of the same resolution and kernel without
+        clamping (additivity: F of the sum is the sum of the Fs)."""
+        if other.grid.box.cells == 0:
+            return
+        self.grid.ensure(other.grid.box)
+        add_layers(self.grid.layers, self.grid.box, other.grid.layers, other.grid.box)
+        refresh_values(self.grid.layers, self.grid.box, self.grid.box, self.rule)
         self.revision += 1
 
     def reset(self) -> None:
@@ -333,45 +255,17 @@ class OnlineMapper:
         except MapCapacityError:
             self.grid.box, self.grid.layers = previous
             raise
-        self._refresh_values(self.grid.box)
+        refresh_values(self.grid.layers, self.grid.box, self.grid.box, self.rule)
         self.revision += 1
 
     def published_log_odds(self, box: CellBox | None = None) -> np.ndarray:
         """The log-odds behind ``filtered_values`` over ``box`` (default: the whole map):
         F in the linear filter mode, else that mode's map (filter_modes)."""
-        grid = self.grid.box
-        box = grid if box is None else box
-        wide = box.dilated(self.margin)  # what G depends on (value_radius); beyond the grid: unobserved
-        outer = CellBox(
-            max(wide.x0, grid.x0), max(wide.y0, grid.y0), min(wide.x1, grid.x1), min(wide.y1, grid.y1)
+        return published_over(
+            self.grid.layers, self.grid.box, self.grid.box if box is None else box, self.rule
         )
-        rows, cols = self.grid.slices(outer)
-        published = published_log_odds(
-            self.config.filter.filter_mode,
-            self.raw[rows, cols],
-            self.filtered[rows, cols],
-            self.observed[rows, cols],
-            self.config.gate,
-            kernel=self.kernel,
-        )
-        return published[box.y0 - outer.y0 : box.y1 - outer.y0, box.x0 - outer.x0 : box.x1 - outer.x0]
 
     # -- internals ------------------------------------------------------------------
-    def _refresh_values(self, box: CellBox) -> None:
-        rows, cols = self.grid.slices(box)
-        out = self.config.output
-        for log_odds, known, values in (
-            (self.raw[rows, cols], "observed", "raw_values"),
-            (self.published_log_odds(box), "filtered_known", "filtered_values"),
-        ):
-            self.grid[values][rows, cols] = occupancy_values(
-                log_odds,
-                self.grid[known][rows, cols],
-                out.mode,
-                out.occupied_thresh,
-                out.free_thresh,
-            )
-
     def _observed_box(self) -> CellBox | None:
         observed = self.observed
         if not observed.any():

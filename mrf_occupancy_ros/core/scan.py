@@ -11,27 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import PoseRejected, Reason, ScanRejected
+
 MAX_COORDINATE = 1.0e7
 """Largest |x| or |y| in metres the core accepts for a pose (10,000 km)."""
-
-
-class ScanRejected(ValueError):
-    """A scan or pose the core will not integrate; ``reason`` is a short stable code."""
-
-    def __init__(self, reason: str, detail: str):
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
-        self.detail = detail
-
-
-# Reason codes (stable: they name diagnostics counters).
-EMPTY_SCAN = "empty_scan"
-BAD_INCREMENT = "bad_angle_increment"
-BAD_ANGLES = "bad_angles"
-RANGE_COUNT_MISMATCH = "range_count_mismatch"
-BAD_RANGE_LIMITS = "bad_range_limits"
-BAD_POSE = "bad_pose"
-MAP_TOO_LARGE = "map_too_large"
 
 
 @dataclass(frozen=True)
@@ -72,25 +55,27 @@ def validate_scan(scan: LaserScan) -> None:
     """
     count = int(np.size(scan.ranges))
     if count == 0:
-        raise ScanRejected(EMPTY_SCAN, "scan has no ranges")
+        raise ScanRejected(Reason.EMPTY_SCAN, "scan has no ranges")
     inc = scan.angle_increment
     if not math.isfinite(inc) or inc <= 0.0:
-        raise ScanRejected(BAD_INCREMENT, f"angle_increment must be finite and > 0, got {inc}")
+        raise ScanRejected(Reason.BAD_INCREMENT, f"angle_increment must be finite and > 0, got {inc}")
     if not (math.isfinite(scan.angle_min) and math.isfinite(scan.angle_max)):
-        raise ScanRejected(BAD_ANGLES, "angle_min and angle_max must be finite")
+        raise ScanRejected(Reason.BAD_ANGLES, "angle_min and angle_max must be finite")
     if scan.angle_max < scan.angle_min or scan.angle_max - scan.angle_min > 4.0 * math.pi:
-        raise ScanRejected(BAD_ANGLES, f"angle range [{scan.angle_min}, {scan.angle_max}] is not a laser's")
+        raise ScanRejected(
+            Reason.BAD_ANGLES, f"angle range [{scan.angle_min}, {scan.angle_max}] is not a laser's"
+        )
     expected = (scan.angle_max - scan.angle_min) / inc + 1.0
     if abs(expected - count) > 1.0 + 1e-6 * expected:
         raise ScanRejected(
-            RANGE_COUNT_MISMATCH,
+            Reason.RANGE_COUNT_MISMATCH,
             f"{count} ranges, but angle_min/angle_max/angle_increment describe {expected:.1f}",
         )
     if not (math.isfinite(scan.range_min) and math.isfinite(scan.range_max)):
-        raise ScanRejected(BAD_RANGE_LIMITS, "range_min and range_max must be finite")
+        raise ScanRejected(Reason.BAD_RANGE_LIMITS, "range_min and range_max must be finite")
     if scan.range_min < 0.0 or scan.range_min > scan.range_max:
         raise ScanRejected(
-            BAD_RANGE_LIMITS,
+            Reason.BAD_RANGE_LIMITS,
             f"need 0 <= range_min <= range_max, got {scan.range_min} and {scan.range_max}",
         )
 
@@ -110,9 +95,9 @@ def mirrored(scan: LaserScan) -> LaserScan:
 
 
 def validate_pose(pose: Pose2D) -> None:
-    """Raise ScanRejected unless the pose is finite and within MAX_COORDINATE."""
+    """Raise PoseRejected unless the pose is finite and within MAX_COORDINATE."""
     values = (pose.x, pose.y, pose.yaw)
     if not all(math.isfinite(v) for v in values):
-        raise ScanRejected(BAD_POSE, f"pose has a non-finite value: {values}")
+        raise PoseRejected(Reason.BAD_POSE, f"pose has a non-finite value: {values}")
     if abs(pose.x) > MAX_COORDINATE or abs(pose.y) > MAX_COORDINATE:
-        raise ScanRejected(BAD_POSE, f"pose ({pose.x}, {pose.y}) is beyond {MAX_COORDINATE} m")
+        raise PoseRejected(Reason.BAD_POSE, f"pose ({pose.x}, {pose.y}) is beyond {MAX_COORDINATE} m")

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.scan import Pose2D
+from ..errors import CarmenError
 
 SENTINEL_MARGIN = 0.05
 """Readings within this many metres of the log's largest reading are no-return."""
@@ -50,10 +51,6 @@ GLITCH_SHARE = 0.01
 """Largest share of stamps earlier than the one before that a usable column may have..."""
 GLITCH_SECONDS = 5.0
 """...and the most seconds each may go back."""
-
-
-class CarmenError(ValueError):
-    """The input is not a CARMEN log."""
 
 
 @dataclass(frozen=True)

@@ -19,10 +19,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..bags.reader import BagError
 from ..bags.typestore import pose_stamped
 from ..bags.writer import STORAGES, BagWriter
-from .carmen import CarmenError, CarmenLog, parse_log, read_lines
+from ..errors import BagError, CarmenError
+from .carmen import CarmenLog, parse_log, read_lines
 
 NS = 1_000_000_000
 

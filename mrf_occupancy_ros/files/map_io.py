@@ -19,15 +19,12 @@ import numpy as np
 import yaml
 
 from ..core.conversions import UNKNOWN, validate_thresholds
+from ..errors import MapFileError
 
 OCCUPIED_PIXEL, FREE_PIXEL, UNKNOWN_PIXEL = 0, 254, 205
 UNKNOWN_PIXEL_FREE_THRESH = 0.196
 """Largest free_thresh written with a trinary image (ROS 1 map_saver's value): pixel 205
 means occupancy 1 - 205 / 255 = 0.196, so free_thresh 0.25 would load unknown as free."""
-
-
-class MapFileError(ValueError):
-    """A map YAML or image that cannot be read."""
 
 
 @dataclass(frozen=True)

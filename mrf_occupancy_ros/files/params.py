@@ -7,23 +7,38 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 import yaml
 
-from ..core.conversions import OUTPUT_MODES
-from ..core.filter_modes import FILTER_MODES
-from ..core.mapper import FilterConfig, MapperConfig, OutputConfig
+from ..core.config import FilterConfig, MapperConfig, OutputConfig
+from ..core.mapper import OnlineMapper
+from ..core.modes import FilterMode, Mode, OutputMode
 from ..core.scan import Pose2D
 from ..core.sensor_model import SensorModel
+from ..errors import ParamsError
 from ..ingest.messages import POSE_TYPES
+from ..ingest.pipeline import ScanPipeline, StampedScan
+from ..ingest.pose_sync import PoseSource, ScanSynchronizer, TopicPoses
 
 NODE_NAME = "mrf_mapper"
-POSE_SOURCES = ("topic", "tf")
-"""pose_source: the pose topic (of pose_type) with laser_x/y/yaw, or the /tf and /tf_static tree."""
-BAD_STATE = ("refuse", "start_fresh")
-"""on_bad_state: exit 2 at start, or keep the unusable state file aside and start an empty map."""
+
+
+class PoseSourceMode(Mode):
+    """pose_source: the pose topic (of pose_type) with laser_x/y/yaw, or the /tf and /tf_static tree."""
+
+    TOPIC = "topic"
+    TF = "tf"
+
+
+class OnBadState(Mode):
+    """on_bad_state: exit 2 at start, or keep the unusable state file aside and start an empty map."""
+
+    REFUSE = "refuse"
+    START_FRESH = "start_fresh"
+
+
 Value = bool | int | float | str
 
 
@@ -40,9 +55,11 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     odd: bool = False
     frame_id: bool = False  # a frame id: '' refused, also once blanks and a leading '/' are removed
+    path: bool = False  # a path: no '..' components; set at run time (``live``), relative only
 
-    def check(self, value: Any) -> str | None:
-        """An error message if ``value`` is not allowed, else None."""
+    def check(self, value: Any, live: bool = False) -> str | None:
+        """An error message if ``value`` is not allowed (``live``: set through the
+        parameter service), else None."""
         kind = type(self.default)
         if kind is float and type(value) is int:  # rclpy refuses an INTEGER for a DOUBLE too
             return f"{self.name} must be a float (write {value}.0), got {value!r}"
@@ -61,6 +78,10 @@ class ParamSpec:
             return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
         if self.frame_id and not value.strip().lstrip("/"):  # messages.check_frame ignores a leading '/'
             return f"{self.name} must be a non-empty frame id, got {value!r}"
+        if self.path and ".." in PurePath(value).parts:
+            return f"{self.name} must not contain '..' components, got {value!r}"
+        if self.path and live and PurePath(value).is_absolute():
+            return f"{self.name} set at run time must be a relative path, got {value!r}"
         return None
 
 
@@ -74,7 +95,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "topic",
         "Scans placed by: topic (pose, laser_x/y/yaw) or tf.",
         True,
-        choices=POSE_SOURCES,
+        choices=PoseSourceMode.values(),
     ),
     ParamSpec("pose_type", POSE_TYPES[0], "Message type on the pose topic.", True, choices=POSE_TYPES),
     ParamSpec("laser_x", 0.0, "Laser position on the robot base, forward (m)."),
@@ -102,23 +123,43 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("sigma2", 0.25, "sigma^2 of the MRF likelihood (larger = smoother).", low=1e-4, high=100.0),
     ParamSpec("exact_eps", 1e-3, "Mass the exact kernel may drop at its window edge.", low=1e-8, high=0.5),
     ParamSpec(
-        "filter_mode", "linear", "map: linear (paper), gated (keeps walls) or edge.", choices=FILTER_MODES
+        "filter_mode",
+        "linear",
+        "map: linear (paper), gated (keeps walls) or edge.",
+        choices=FilterMode.values(),
     ),
     # Output.
-    ParamSpec("output_mode", "trinary", "OccupancyGrid values: trinary or scale.", choices=OUTPUT_MODES),
+    ParamSpec(
+        "output_mode", "trinary", "OccupancyGrid values: trinary or scale.", choices=OutputMode.values()
+    ),
     ParamSpec("occupied_thresh", 0.65, "Probability above which a cell is occupied.", low=0.001, high=0.999),
     ParamSpec("free_thresh", 0.25, "Probability below which a cell is free.", low=0.001, high=0.999),
     ParamSpec("publish_period", 1.0, "Seconds between map publications.", low=0.01, high=3600.0),
     ParamSpec("diagnostics_period", 1.0, "Seconds between diagnostics.", True, 0.1, 3600.0),
     # Files.
-    ParamSpec("map_save_dir", "mrf_maps", "Folder ~/save_map writes into (nothing is written outside it)."),
+    ParamSpec(
+        "map_save_dir",
+        "mrf_maps",
+        "Folder ~/save_map writes into (nothing is written outside it).",
+        path=True,
+    ),
     ParamSpec("save_on_shutdown", False, "Save both maps on SIGINT / SIGTERM."),
-    ParamSpec("state_path", "", "Mapper state file, loaded at start and saved atomically; '' = off.", True),
+    ParamSpec(
+        "state_path",
+        "",
+        "Mapper state file, loaded at start and saved atomically; '' = off.",
+        True,
+        path=True,
+    ),
     ParamSpec(
         "autosave_period", 0.0, "Seconds between saves of a changed state (0 = off).", True, 0.0, 86400.0
     ),
     ParamSpec(
-        "on_bad_state", "refuse", "Unusable state file: refuse, or start_fresh.", True, choices=BAD_STATE
+        "on_bad_state",
+        "refuse",
+        "Unusable state file: refuse, or start_fresh.",
+        True,
+        choices=OnBadState.values(),
     ),
 )
 
@@ -127,8 +168,16 @@ FILTER_PARAMETERS = frozenset({"kernel_mode", "kernel_size", "sigma2", "exact_ep
 OUTPUT_PARAMETERS = frozenset({"output_mode", "occupied_thresh", "free_thresh"})
 
 
-class ParamsError(ValueError):
-    """A params file or value that cannot be used."""
+def refused_change(current: dict[str, Value], changes: dict[str, Value]) -> str | None:
+    """Why the node refuses to set ``changes`` at run time (a read-only parameter set to
+    another value, or a value not allowed), or None."""
+    for name, value in changes.items():
+        if SPECS[name].read_only and value != current[name]:
+            return f"{name} is read-only: set it at start"
+        error = SPECS[name].check(value, live=True)
+        if error:
+            return error
+    return None
 
 
 def defaults() -> dict[str, Value]:
@@ -169,7 +218,7 @@ def _checked(section: dict[str, Any], path: str | Path) -> dict[str, Value]:
 
 def filter_config(values: dict[str, Value]) -> FilterConfig:
     return FilterConfig(
-        mode=str(values["kernel_mode"]),
+        kernel_mode=str(values["kernel_mode"]),
         size=int(values["kernel_size"]),
         sigma2=float(values["sigma2"]),
         exact_eps=float(values["exact_eps"]),
@@ -179,7 +228,7 @@ def filter_config(values: dict[str, Value]) -> FilterConfig:
 
 def output_config(values: dict[str, Value]) -> OutputConfig:
     return OutputConfig(
-        mode=str(values["output_mode"]),
+        output_mode=str(values["output_mode"]),
         occupied_thresh=float(values["occupied_thresh"]),
         free_thresh=float(values["free_thresh"]),
     )
@@ -211,3 +260,30 @@ def mapper_config(values: dict[str, Value]) -> MapperConfig:
 def laser_offset(values: dict[str, Value]) -> Pose2D:
     """The laser's pose on the robot base."""
     return Pose2D(float(values["laser_x"]), float(values["laser_y"]), float(values["laser_yaw"]))
+
+
+def topic_poses(values: dict[str, Value], **options: Any) -> TopicPoses:
+    """The pose-topic source the parameters give (``options`` go to TopicPoses)."""
+    return TopicPoses(
+        tolerance=float(values["pose_tolerance"]),
+        span=float(values["pose_buffer_span"]),
+        mount=laser_offset(values),
+        **options,
+    )
+
+
+def pipeline_from_params(
+    mapper: OnlineMapper,
+    values: dict[str, Value],
+    source: PoseSource | None = None,
+    map_frame: str | None = None,
+) -> ScanPipeline:
+    """A ScanPipeline with the synchroniser and frame the parameters give; ``source``
+    (default: the pose topic's) and ``map_frame`` (default: the parameter) override them."""
+    synchronizer: ScanSynchronizer[StampedScan] = ScanSynchronizer(
+        source if source is not None else topic_poses(values),
+        max_scan_wait=float(values["max_scan_wait"]),
+        max_waiting=int(values["max_waiting_scans"]),
+    )
+    frame = map_frame if map_frame is not None else str(values["map_frame"])
+    return ScanPipeline(mapper, synchronizer, frame)

@@ -34,14 +34,16 @@ import os
 import secrets
 import struct
 from contextlib import suppress
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
 
-from ..core.grid import CellBox, MapCapacityError
-from ..core.mapper import LAYERS, FilterConfig, MapperConfig, OnlineMapper
+from ..core.config import FilterConfig, MapperConfig
+from ..core.grid import CellBox
+from ..core.mapper import LAYERS, OnlineMapper
+from ..errors import MapCapacityError, StateError
 
 MAGIC = b"\x89MRFSTATE\r\n\x1a"
 """First bytes of every state file (non-ASCII first byte and CR LF: like PNG, so text-mode
@@ -51,12 +53,16 @@ PREFIX = struct.Struct("<II")  # format version, header length
 DIGEST_SIZE = hashlib.sha256().digest_size
 MAX_HEADER_BYTES = 1 << 20
 STATE_LAYERS = ("raw", "filtered", "observed", "filtered_known")
+FILTER_KEYS = {
+    "mode": "kernel_mode",
+    "size": "size",
+    "sigma2": "sigma2",
+    "exact_eps": "exact_eps",
+    "filter_mode": "filter_mode",
+}
+"""The header's filter keys -> FilterConfig fields."""
 """The layers saved, in file order; the value layers are recomputed."""
 PARTIAL_SUFFIX = ".partial"
-
-
-class StateError(Exception):
-    """A state file that cannot be read, used or written (message: one line)."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,11 @@ def shaping(config: MapperConfig) -> dict[str, Any]:
     }
 
 
+def filter_header(filter_config: FilterConfig) -> dict[str, Any]:
+    """The header's ``filter`` object (its keys are part of the file format: FILTER_KEYS)."""
+    return {key: getattr(filter_config, field) for key, field in FILTER_KEYS.items()}
+
+
 def _dtype(name: str) -> np.dtype:
     return np.dtype(LAYERS[name].dtype).newbyteorder("<")
 
@@ -100,7 +111,7 @@ def save_state(path: str | Path, mapper: OnlineMapper) -> Path:
     header = {
         "box": [box.x0, box.y0, box.x1, box.y1],
         "shaping": shaping(mapper.config),
-        "filter": asdict(mapper.config.filter),
+        "filter": filter_header(mapper.config.filter),
         "layers": {name: _dtype(name).str for name in STATE_LAYERS},
     }
     header_bytes = json.dumps(header, sort_keys=True).encode()
@@ -211,16 +222,22 @@ def _parse_header(path: Path, header_bytes: bytes) -> tuple[CellBox, dict[str, A
     try:
         header = json.loads(header_bytes)
         x0, y0, x1, y1 = (int(v) for v in header["box"])
-        saved_filter = FilterConfig(**header["filter"])
+        saved_filter = dict(header["filter"])
         saved_shaping = dict(header["shaping"])
         layer_types = dict(header["layers"])
     except (ValueError, TypeError, KeyError, AttributeError) as error:
         raise StateError(f"{path} is damaged: unreadable header ({type(error).__name__})") from None
+    if not saved_filter.keys() <= FILTER_KEYS.keys():
+        raise StateError(f"{path} is damaged: unreadable header (filter keys {sorted(saved_filter)})")
+    try:
+        filter_config = FilterConfig(**{FILTER_KEYS[key]: value for key, value in saved_filter.items()})
+    except (ValueError, TypeError) as error:
+        raise StateError(f"cannot use state {path}: {' '.join(str(error).split())}") from None
     if layer_types != {name: _dtype(name).str for name in STATE_LAYERS}:
         raise StateError(f"{path} holds other layers than this version's: {sorted(layer_types)}")
     if x1 < x0 or y1 < y0:
         raise StateError(f"{path} is damaged: its box {[x0, y0, x1, y1]} is inside out")
-    return CellBox(x0, y0, x1, y1), saved_shaping, saved_filter
+    return CellBox(x0, y0, x1, y1), saved_shaping, filter_config
 
 
 # -- restoring ------------------------------------------------------------------------

@@ -20,16 +20,9 @@ from dataclasses import dataclass
 from itertools import pairwise
 
 from ..core.scan import Pose2D
+from ..errors import Reason
 from .time_series import TimeSeries
 
-NOT_CONNECTED = "tf_not_connected"
-"""Reason code: no chain of transforms links the fixed frame to the scan's frame."""
-NO_TRANSFORM = "no_transform_at_stamp"
-"""Reason code: an edge of the chain has no sample near the scan's stamp."""
-TF_TOO_OLD = "scan_older_than_tf_buffer"
-"""Reason code: the scan's stamp is before an edge's oldest sample kept."""
-NOT_LEVEL = "laser_not_level"
-"""Reason code: the laser's scan plane is tilted more than MAX_TILT from the map plane."""
 MAX_TILT = 0.1
 """Largest angle (rad) between the laser's z axis and the map's (or its opposite, for a
 laser mounted upside down): 0.1 rad shortens a projected range by 0.5 %."""
@@ -101,7 +94,7 @@ def planar(transform: Rigid) -> tuple[Pose2D, bool] | str:
     x, y, z, w = transform.rotation
     up = 1.0 - 2.0 * (x * x + y * y)  # z component of the laser's z axis
     if abs(up) < math.cos(MAX_TILT):
-        return NOT_LEVEL
+        return Reason.NOT_LEVEL
     yaw = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))  # heading of its x axis
     return Pose2D(transform.translation[0], transform.translation[1], yaw), up < 0.0
 
@@ -132,7 +125,7 @@ class _Edge:
         nearest = 0 if index == 0 else len(stamps) - 1
         if abs(stamps[nearest] - stamp) <= tolerance:
             return values[nearest]
-        return TF_TOO_OLD if index == 0 else NO_TRANSFORM
+        return Reason.TF_TOO_OLD if index == 0 else Reason.NO_TRANSFORM
 
     def covers(self, stamp: float) -> bool:
         newest = self.series.newest
@@ -202,7 +195,7 @@ class FrameTree:
         """The transform of ``frame`` in ``fixed`` at ``stamp``, or a reason code."""
         edges = self._path_edges(fixed, frame)
         if edges is None:
-            return NOT_CONNECTED
+            return Reason.NOT_CONNECTED
         result = Rigid()
         for child, inverted in edges:
             value = self._edges[child].at(stamp, tolerance)

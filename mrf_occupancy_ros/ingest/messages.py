@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.scan import BAD_POSE, LaserScan, Pose2D, ScanRejected
+from ..core.scan import LaserScan, Pose2D
+from ..errors import PoseRejected, Reason, Rejected
 from .frame_tree import Rigid
 
 POSE_TYPES = (
@@ -21,10 +22,6 @@ POSE_TYPES = (
     "geometry_msgs/msg/PoseWithCovarianceStamped",
     "nav_msgs/msg/Odometry",
 )
-
-ZERO_STAMP = "zero_stamp"
-WRONG_FRAME = "wrong_frame"
-BAD_TRANSFORM = "bad_transform"
 
 
 @dataclass(frozen=True)
@@ -52,7 +49,7 @@ def _set_stamp(msg: Any) -> Any:
     """The header stamp; a zero stamp is rejected (it means "unset")."""
     stamp = msg.header.stamp
     if stamp.sec == 0 and stamp.nanosec == 0:
-        raise ScanRejected(ZERO_STAMP, "header stamp is zero")
+        raise Rejected(Reason.ZERO_STAMP, "header stamp is zero")
     return stamp
 
 
@@ -90,7 +87,7 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """Heading (rotation about +z) of a quaternion; rejects non-finite or zero-norm ones."""
     norm = math.sqrt(x * x + y * y + z * z + w * w) if all(map(math.isfinite, (x, y, z, w))) else math.nan
     if not math.isfinite(norm) or norm < 1e-9:
-        raise ScanRejected(BAD_POSE, f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
+        raise PoseRejected(Reason.BAD_POSE, f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
@@ -103,7 +100,7 @@ def pose_from_msg(msg: Any) -> Pose2D:
     position, orientation = pose.position, pose.orientation
     x, y = float(position.x), float(position.y)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(float(position.z))):
-        raise ScanRejected(BAD_POSE, f"position ({x}, {y}, {position.z}) is not finite")
+        raise PoseRejected(Reason.BAD_POSE, f"position ({x}, {y}, {position.z}) is not finite")
     yaw = yaw_from_quaternion(
         float(orientation.x), float(orientation.y), float(orientation.z), float(orientation.w)
     )
@@ -114,7 +111,7 @@ def check_frame(msg: Any, expected: str) -> None:
     """Reject a message whose header.frame_id is not ``expected`` (a leading '/' is ignored)."""
     frame = msg.header.frame_id.lstrip("/")
     if frame != expected.lstrip("/"):
-        raise ScanRejected(WRONG_FRAME, f"frame '{msg.header.frame_id}' is not '{expected}'")
+        raise Rejected(Reason.WRONG_FRAME, f"frame '{msg.header.frame_id}' is not '{expected}'")
 
 
 def frame_id(msg: Any) -> str:
@@ -126,16 +123,16 @@ def transform_from_msg(transform: Any, static: bool = False) -> TransformSample:
     """A geometry_msgs/TransformStamped; a zero stamp is accepted only for a static one."""
     parent, child = frame_id(transform), str(transform.child_frame_id).lstrip("/")
     if not parent or not child:
-        raise ScanRejected(BAD_TRANSFORM, f"frames '{parent}' -> '{child}' are not both named")
+        raise PoseRejected(Reason.BAD_TRANSFORM, f"frames '{parent}' -> '{child}' are not both named")
     stamp = transform.header.stamp
     if not static and stamp.sec == 0 and stamp.nanosec == 0:
-        raise ScanRejected(ZERO_STAMP, f"transform {parent} -> {child} has a zero stamp")
+        raise PoseRejected(Reason.ZERO_STAMP, f"transform {parent} -> {child} has a zero stamp")
     t, q = transform.transform.translation, transform.transform.rotation
     translation = (float(t.x), float(t.y), float(t.z))
     rotation = (float(q.x), float(q.y), float(q.z), float(q.w))
     norm = math.sqrt(sum(v * v for v in rotation)) if all(map(math.isfinite, rotation)) else math.nan
     if not all(map(math.isfinite, translation)) or not norm > 1e-9:
-        raise ScanRejected(BAD_TRANSFORM, f"transform {parent} -> {child} is not a rigid transform")
+        raise PoseRejected(Reason.BAD_TRANSFORM, f"transform {parent} -> {child} is not a rigid transform")
     unit = (rotation[0] / norm, rotation[1] / norm, rotation[2] / norm, rotation[3] / norm)
     stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
     return TransformSample(parent, child, stamp_ns, Rigid(translation, unit))

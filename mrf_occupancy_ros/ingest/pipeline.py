@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..core.mapper import OnlineMapper
-from ..core.scan import LaserScan, ScanRejected, mirrored, validate_scan
-from ..files.params import Value, laser_offset
+from ..core.scan import LaserScan, mirrored, validate_scan
+from ..errors import PoseRejected, Reason, Rejected
 from .messages import (
     TransformSample,
     check_frame,
@@ -37,19 +37,6 @@ from .pose_sync import Matched, PoseSource, ScanSynchronizer, TopicPoses, Unmatc
 
 TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
-PAUSED = "paused"
-"""Reason code of scans dropped while the pipeline is paused."""
-INTERNAL_ERROR = "internal_error"
-"""Reason code of scans whose integration raised an unexpected exception."""
-FUTURE_POSE = "pose_from_the_future"
-"""Reason code of a pose stamped more than the pose buffer's span after ``now``: taking it
-would push every real pose out of the buffer and stop mapping until the clock caught up."""
-FUTURE_TRANSFORM = "transform_from_the_future"
-"""The same for a transform of /tf (its edge's samples would all be dropped)."""
-TF_LOOP = "tf_loop"
-"""Reason code of a transform that would make a frame its own ancestor."""
-NOT_TOPIC_POSES = "not_the_pose_source"
-"""Reason code of a pose message given to a pipeline whose scans are placed by TF."""
 
 
 @dataclass
@@ -117,13 +104,15 @@ class ScanPipeline:
         poses = self.source
         try:
             if not isinstance(poses, TopicPoses):
-                raise ScanRejected(NOT_TOPIC_POSES, "scans are placed by TF")
+                raise PoseRejected(Reason.NOT_TOPIC_POSES, "scans are placed by TF")
             check_frame(msg, self.map_frame)
             stamp = header_stamp(msg)
             pose = pose_from_msg(msg)
             if stamp > now + poses.buffer.span:
-                raise ScanRejected(FUTURE_POSE, f"stamp {stamp:.3f} s is far after the clock's {now:.3f} s")
-        except ScanRejected as rejected:
+                raise PoseRejected(
+                    Reason.FUTURE_POSE, f"stamp {stamp:.3f} s is far after the clock's {now:.3f} s"
+                )
+        except Rejected as rejected:
             self.stats.poses_rejected[rejected.reason] += 1
             return
         poses.add(stamp, pose)
@@ -139,7 +128,7 @@ class ScanPipeline:
             self.stats.transforms_received += 1
             try:
                 samples.append(transform_from_msg(transform, static))
-            except ScanRejected as rejected:
+            except Rejected as rejected:
                 self.stats.transforms_rejected[rejected.reason] += 1
         self._add_transforms(samples, now, static)
 
@@ -154,9 +143,9 @@ class ScanPipeline:
         tree = self.source.tree  # type: ignore[attr-defined]
         for sample in samples:
             if not static and sample.stamp > now + tree.span:
-                reason = FUTURE_TRANSFORM
+                reason = Reason.FUTURE_TRANSFORM
             elif not tree.set_transform(sample.parent, sample.child, sample.stamp, sample.value, static):
-                reason = TF_LOOP
+                reason = Reason.TF_LOOP
             else:
                 continue
             self.stats.transforms_rejected[reason] += 1
@@ -170,7 +159,7 @@ class ScanPipeline:
             stamp, stamp_ns = header_stamp(msg), header_stamp_ns(msg)
             scan = scan_from_msg(msg)
             validate_scan(scan)
-        except ScanRejected as rejected:
+        except Rejected as rejected:
             self.stats.scans_rejected[rejected.reason] += 1
             return
         item = StampedScan(scan, stamp_ns, received)
@@ -194,18 +183,18 @@ class ScanPipeline:
                 self.stats.scans_rejected[result.reason] += 1
                 continue
             if self.paused:
-                self.stats.scans_rejected[PAUSED] += 1
+                self.stats.scans_rejected[Reason.PAUSED] += 1
                 continue
             started = time.perf_counter()
             placement = result.placement
             scan = mirrored(result.item.scan) if placement.mirrored else result.item.scan
             try:
                 self.mapper.insert_scan(scan, placement.pose)
-            except ScanRejected as rejected:
+            except Rejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
                 continue
             except Exception:  # a bug or MemoryError: count it, keep the other scans going
-                self.stats.scans_rejected[INTERNAL_ERROR] += 1
+                self.stats.scans_rejected[Reason.INTERNAL_ERROR] += 1
                 if self.on_internal_error is not None:
                     self.on_internal_error(traceback.format_exc())
                 continue
@@ -215,30 +204,3 @@ class ScanPipeline:
             self.stats.scans_integrated += 1
             newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
             self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
-
-
-def topic_poses(values: dict[str, Value], **options: Any) -> TopicPoses:
-    """The pose-topic source the parameters give (``options`` go to TopicPoses)."""
-    return TopicPoses(
-        tolerance=float(values["pose_tolerance"]),
-        span=float(values["pose_buffer_span"]),
-        mount=laser_offset(values),
-        **options,
-    )
-
-
-def pipeline_from_params(
-    mapper: OnlineMapper,
-    values: dict[str, Value],
-    source: PoseSource | None = None,
-    map_frame: str | None = None,
-) -> ScanPipeline:
-    """A ScanPipeline with the synchroniser and frame the parameters give; ``source``
-    (default: the pose topic's) and ``map_frame`` (default: the parameter) override them."""
-    synchronizer: ScanSynchronizer[StampedScan] = ScanSynchronizer(
-        source if source is not None else topic_poses(values),
-        max_scan_wait=float(values["max_scan_wait"]),
-        max_waiting=int(values["max_waiting_scans"]),
-    )
-    frame = map_frame if map_frame is not None else str(values["map_frame"])
-    return ScanPipeline(mapper, synchronizer, frame)

@@ -18,14 +18,12 @@ from dataclasses import dataclass
 from typing import Generic, Protocol, TypeVar
 
 from ..core.scan import Pose2D
-from .frame_tree import NOT_CONNECTED, FrameTree, planar
+from ..errors import Reason
+from .frame_tree import FrameTree, planar
 from .time_series import TimeSeries
 
 Item = TypeVar("Item")
 
-NO_POSE = "no_pose_within_tolerance"
-TOO_OLD = "scan_older_than_pose_buffer"
-QUEUE_FULL = "scan_queue_full"
 AT_BASE = Pose2D(0.0, 0.0, 0.0)
 """A laser mounted at the base's origin, facing forward."""
 
@@ -138,11 +136,11 @@ class TopicPoses:
             pose = self.buffer.nearest(stamp, self.tolerance)
         if pose is None:
             oldest = self.buffer.oldest
-            return TOO_OLD if oldest is not None and stamp < oldest else NO_POSE
+            return Reason.TOO_OLD if oldest is not None and stamp < oldest else Reason.NO_POSE
         if self.tree is None:
             return Placement(pose.compose(self.mount))
         mounting = self.tree.lookup(self.base_frame, frame, stamp, self.tolerance)
-        if mounting == NOT_CONNECTED:
+        if mounting == Reason.NOT_CONNECTED:
             return Placement(pose.compose(self.mount))
         if isinstance(mounting, str):
             return mounting
@@ -296,5 +294,5 @@ class ScanSynchronizer(Generic[Item]):
         (QUEUE_FULL if it was pushed out of the queue)."""
         placement = self.source.lookup(waiting.stamp, waiting.frame)
         if isinstance(placement, str):
-            return Unmatched(waiting.stamp, waiting.item, QUEUE_FULL if queue_full else placement)
+            return Unmatched(waiting.stamp, waiting.item, Reason.QUEUE_FULL if queue_full else placement)
         return Matched(waiting.stamp, waiting.item, placement)

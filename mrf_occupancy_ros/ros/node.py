@@ -20,47 +20,46 @@ seconds and at shutdown (node_state).
 
 from __future__ import annotations
 
-import re
-import signal
-import sys
-import threading
 import traceback
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.impl.rcutils_logger import RcutilsLogger
-from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Header
 from std_srvs.srv import SetBool, Trigger
 from tf2_msgs.msg import TFMessage
 
 from ..core import engine
-from ..core.grid import MapCapacityError
 from ..core.mapper import OnlineMapper
+from ..errors import MapCapacityError, Reason, StartupError, StateError
 from ..files import params
 from ..files.map_io import write_map_pair
-from ..files.params import FILTER_PARAMETERS, NODE_NAME, OUTPUT_PARAMETERS, PARAMETERS, SPECS, Value
-from ..files.state import StateError
+from ..files.params import (
+    FILTER_PARAMETERS,
+    NODE_NAME,
+    OUTPUT_PARAMETERS,
+    PARAMETERS,
+    SPECS,
+    PoseSourceMode,
+    Value,
+    pipeline_from_params,
+)
 from ..ingest.frame_tree import FrameTree
-from ..ingest.pipeline import PAUSED, pipeline_from_params
 from ..ingest.pose_sync import PoseSource, TfPoses
-from .node_state import StateFile, path_error
+from ..ingest.publication import PublishRule
+from .health import Health, RejectionLog
+from .node_state import StateFile
+from .qos import DIAGNOSTICS_DEPTH, MAP_QOS, POSE_QOS, SCAN_QOS, TF_QOS, TF_STATIC_QOS
 from .ros_messages import (
+    POSE_MESSAGES,
     diagnostic_array,
     map_metadata,
     occupancy_grid,
@@ -69,50 +68,14 @@ from .ros_messages import (
     time_msg,
 )
 
-POSE_MESSAGES = {
-    "geometry_msgs/msg/PoseStamped": PoseStamped,
-    "geometry_msgs/msg/PoseWithCovarianceStamped": PoseWithCovarianceStamped,
-    "nav_msgs/msg/Odometry": Odometry,
-}
-MAP_QOS = QoSProfile(
-    depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
-)
-SCAN_QOS = QoSProfile(
-    depth=50, reliability=QoSReliabilityPolicy.BEST_EFFORT, durability=QoSDurabilityPolicy.VOLATILE
-)
-"""Sensor-data QoS (best effort: any publisher matches) with a deeper queue than its 5, so
-a slow integration (the map growing) drops no scans of a 40 Hz laser."""
-POSE_QOS = QoSProfile(
-    depth=100, reliability=QoSReliabilityPolicy.BEST_EFFORT, durability=QoSDurabilityPolicy.VOLATILE
-)
-"""Best effort, like the scans, so reliable and best-effort pose publishers both match."""
-TF_QOS = QoSProfile(
-    depth=100, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.VOLATILE
-)
-TF_STATIC_QOS = QoSProfile(
-    depth=100, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
-)
-"""tf2_ros's DynamicListenerQoS and StaticListenerQoS: a late joiner gets every mount."""
 TF_TOPICS = ("/tf", "/tf_static")
 """Absolute, as tf2_ros subscribes them (a namespaced robot remaps them)."""
 POLL_PERIOD = 0.05
 """Seconds between checks for scans whose wait for a pose has ended."""
-STOP_CHECK_PERIOD = 0.1
-"""Seconds between checks for a stop request (SIGINT / SIGTERM) while spinning."""
-WARN_THROTTLE = 2.0
-"""Seconds between repeated warnings of one rejection reason."""
-INTERNAL_ERROR = "internal_error"
 RAW_MAP_STEM, FILTERED_MAP_STEM = "map_raw", "map"
 """~/save_map writes <stem>.pgm + <stem>.yaml of both maps into map_save_dir."""
-RCL_LOGGER = "rcl"
-RCL_SOURCE_LOCATION = re.compile(r",? at \S+:\d+")
-"""The ``, at /path/file.c:123`` parts of an rcl error message."""
 Result = TypeVar("Result")
 ServiceResponse = TypeVar("ServiceResponse", Trigger.Response, SetBool.Response)
-
-
-class StartupError(Exception):
-    """Parameters the node cannot start with."""
 
 
 def our_values(parameters: list[Parameter]) -> dict[str, Value]:
@@ -134,11 +97,7 @@ class MrfMapperNode(Node):
         self._settings: dict[str, Value] = {
             spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS
         }
-        errors = [
-            error
-            for name, value in self._settings.items()
-            if (error := SPECS[name].check(value) or path_error(name, value))
-        ]
+        errors = [error for name, value in self._settings.items() if (error := SPECS[name].check(value))]
         if errors:
             raise StartupError("; ".join(errors))
         settings = self._settings
@@ -150,23 +109,22 @@ class MrfMapperNode(Node):
         except (ValueError, StateError) as error:
             raise StartupError(str(error)) from None
         self.pipeline = pipeline_from_params(mapper, settings, self._pose_source(settings))
-        self.pipeline.on_internal_error = self._log_integration_error
+        self._log = RejectionLog(self.get_logger())
+        self.pipeline.on_internal_error = lambda trace: self._log.internal_error("integration", trace)
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
-        self._loggers: dict[tuple[str, str], RcutilsLogger] = {}
-        self._published_revision: int | None = None
-        self._changed: tuple[int, int] | None = None  # node time (ns), scans integrated then
+        self._publish_rule = PublishRule()
         self._engine_reported = False
         self._filter_before = mapper.config.filter  # the kernel is swapped on-set: see _apply
-        self._reported = (0, 0, 0)  # rejections, internal errors, state save failures: last diagnostics
+        self._health = Health()
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._map_pub = self.create_publisher(OccupancyGrid, "map", MAP_QOS)
         self._map_raw_pub = self.create_publisher(OccupancyGrid, "map_raw", MAP_QOS)
         self._metadata_pub = self.create_publisher(MapMetaData, "map_metadata", MAP_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
         self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
-        if settings["pose_source"] == "tf":
+        if settings["pose_source"] == PoseSourceMode.TF:
             self.create_subscription(TFMessage, TF_TOPICS[0], lambda msg: self._on_tf(msg, False), TF_QOS)
             self.create_subscription(
                 TFMessage, TF_TOPICS[1], lambda msg: self._on_tf(msg, True), TF_STATIC_QOS
@@ -184,7 +142,9 @@ class MrfMapperNode(Node):
         if self.state and float(settings["autosave_period"]) > 0.0:
             self.create_timer(float(settings["autosave_period"]), self._on_autosave_timer)
         poses = (
-            "scans placed by TF" if settings["pose_source"] == "tf" else f"'{settings['pose_type']}' poses"
+            "scans placed by TF"
+            if settings["pose_source"] == PoseSourceMode.TF
+            else f"'{settings['pose_type']}' poses"
         )
         self.get_logger().info(
             f"mapping {poses} in '{settings['map_frame']}' at {mapper.resolution} m per cell, "
@@ -198,7 +158,7 @@ class MrfMapperNode(Node):
     @staticmethod
     def _pose_source(settings: dict[str, Value]) -> PoseSource | None:
         """A frame tree for ``pose_source: tf``; None: the pose topic's (the default)."""
-        if settings["pose_source"] != "tf":
+        if settings["pose_source"] != PoseSourceMode.TF:
             return None
         tree = FrameTree(span=float(settings["pose_buffer_span"]))
         frame, tolerance = str(settings["map_frame"]).lstrip("/"), float(settings["pose_tolerance"])
@@ -228,55 +188,44 @@ class MrfMapperNode(Node):
         """Run a pipeline call; warn about what it rejected; an unexpected exception counts
         as an ``internal_error`` rejection in ``rejected`` and is logged, never raised."""
         stats = self.pipeline.stats
-        counters = (
-            ("scan", stats.scans_rejected),
-            ("pose", stats.poses_rejected),
-            ("transform", stats.transforms_rejected),
-        )
-        befores = [counter.copy() for _, counter in counters]
+        before = self._log.snapshot(stats)
         try:
             action()
         except Exception:
-            rejected[INTERNAL_ERROR] += 1
-            self._log_internal_error("input")
-        for (kind, after), before in zip(counters, befores, strict=True):
-            for reason in after - before:
-                if reason not in (PAUSED, INTERNAL_ERROR):
-                    self._reason_logger(kind, reason).warning(
-                        f"{kind} rejected: {reason} ({after[reason]} so far)",
-                        throttle_duration_sec=WARN_THROTTLE,
-                    )
+            rejected[Reason.INTERNAL_ERROR] += 1
+            self._log.internal_error("input", traceback.format_exc())
+        self._log.warn_new_rejections(stats, before)
 
     # -- output ---------------------------------------------------------------------
     def _on_publish_timer(self) -> None:
         self._guarded("publish", self.publish_maps)
 
     def publish_maps(self) -> None:
-        """Publish map, map_raw and map_metadata if any cell changed since the last time."""
-        mapper = self.mapper
+        """Publish map, map_raw and map_metadata if any cell changed since the last time
+        (publication.PublishRule)."""
+        mapper, stats = self.mapper, self.pipeline.stats
         rows, cols = mapper.shape
-        if mapper.revision == self._published_revision or rows * cols == 0:
+        stamp_ns = self._publish_rule.stamp_ns(
+            mapper.revision,
+            rows * cols > 0,
+            stats.newest_integrated_stamp_ns,
+            stats.scans_integrated,
+            self.get_clock().now().nanoseconds,
+        )
+        if stamp_ns is None:
             return
-        stamp = time_msg(self._map_stamp_ns())
+        stamp = time_msg(stamp_ns)
         header = Header(stamp=stamp, frame_id=str(self._settings["map_frame"]))
         info = map_metadata(mapper.resolution, mapper.origin, mapper.shape, stamp)
         self._map_pub.publish(occupancy_grid(header, info, mapper.filtered_values))
         self._map_raw_pub.publish(occupancy_grid(header, info, mapper.raw_values))
         self._metadata_pub.publish(info)
-        self._published_revision = mapper.revision
+        self._publish_rule.published(mapper.revision)
 
     def _mark_change(self) -> None:
         """Remember that the maps changed without a scan (a parameter change, a reset)."""
-        self._changed = (self.get_clock().now().nanoseconds, self.pipeline.stats.scans_integrated)
-
-    def _map_stamp_ns(self) -> int:
-        """The stamp of the maps: the newest integrated scan's, or the time of the last
-        change made without a scan if no scan was integrated since."""
-        stats = self.pipeline.stats
-        newest = stats.newest_integrated_stamp_ns
-        if self._changed is not None and (newest is None or stats.scans_integrated == self._changed[1]):
-            return self._changed[0]
-        return newest if newest is not None else self.get_clock().now().nanoseconds
+        now_ns = self.get_clock().now().nanoseconds
+        self._publish_rule.mark_change(now_ns, self.pipeline.stats.scans_integrated)
 
     def _on_diagnostics_timer(self) -> None:
         self._guarded("diagnostics", self.publish_diagnostics)
@@ -296,26 +245,10 @@ class MrfMapperNode(Node):
     def publish_diagnostics(self) -> None:
         """One DiagnosticStatus: counters since start, pose buffer, timing, map size."""
         self._report_engine()
-        stats = self.pipeline.stats
-        scans_rejected = sum(stats.scans_rejected.values())
-        poses_rejected = sum(stats.poses_rejected.values()) + sum(stats.transforms_rejected.values())
-        internal = sum(self.internal_errors.values())
-        internal += sum(
-            counter[INTERNAL_ERROR]
-            for counter in (stats.scans_rejected, stats.poses_rejected, stats.transforms_rejected)
+        failed_saves = self.state.failures if self.state else 0
+        level, message = self._health.status(
+            self.pipeline.stats, self.internal_errors, failed_saves, self.pipeline.paused
         )
-        rejections = scans_rejected + poses_rejected - stats.scans_rejected[PAUSED] - internal
-        failures = self.state.failures if self.state else 0
-        new_rejections, new_internal = rejections - self._reported[0], internal - self._reported[1]
-        new_failures = failures - self._reported[2]
-        self._reported = (rejections, internal, failures)
-        level, message = DiagnosticStatus.OK, "paused" if self.pipeline.paused else "mapping"
-        if new_internal:
-            level, message = DiagnosticStatus.ERROR, f"{message}; {new_internal} internal errors"
-        elif new_failures:
-            level, message = DiagnosticStatus.ERROR, f"{message}; the state file could not be saved"
-        elif new_rejections:
-            level, message = DiagnosticStatus.WARN, f"{message}; {new_rejections} inputs rejected"
         values = pipeline_values(self.pipeline, self.internal_errors)
         values |= self.state.values() if self.state else {}
         status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
@@ -399,12 +332,9 @@ class MrfMapperNode(Node):
         changes; then, as the last check and the only change made here, swap the kernel
         (OnlineMapper.set_filter changes nothing if it raises). The rest is applied post-set."""
         changes = our_values(parameters)
-        for name, value in changes.items():
-            if SPECS[name].read_only and value != self._settings[name]:
-                return SetParametersResult(successful=False, reason=f"{name} is read-only: set it at start")
-            error = SPECS[name].check(value) or path_error(name, value, live=True)
-            if error:
-                return SetParametersResult(successful=False, reason=error)
+        refusal = params.refused_change(self._settings, changes)
+        if refusal:
+            return SetParametersResult(successful=False, reason=refusal)
         candidate = {**self._settings, **changes}
         try:
             if changes.keys() & OUTPUT_PARAMETERS:
@@ -459,81 +389,5 @@ class MrfMapperNode(Node):
             return action()
         except Exception:
             self.internal_errors[where] += 1
-            self._log_internal_error(where)
+            self._log.internal_error(where, traceback.format_exc())
             return None
-
-    def _log_internal_error(self, where: str) -> None:
-        self._reason_logger("internal", where).error(
-            f"internal error in {where}:\n{traceback.format_exc()}", throttle_duration_sec=WARN_THROTTLE
-        )
-
-    def _log_integration_error(self, formatted_traceback: str) -> None:
-        """pipeline.on_internal_error: a scan whose integration raised (it is counted as
-        rejected: internal_error, and the other scans go on)."""
-        self._reason_logger("internal", "integration").error(
-            f"internal error integrating a scan:\n{formatted_traceback}", throttle_duration_sec=WARN_THROTTLE
-        )
-
-    def _reason_logger(self, kind: str, reason: str) -> RcutilsLogger:
-        """A child logger per (kind, reason), e.g. ``mrf_mapper.scan.wrong_frame``, so each
-        reason is throttled on its own."""
-        key = (kind, reason)
-        if key not in self._loggers:
-            self._loggers[key] = self.get_logger().get_child(kind).get_child(reason)
-        return self._loggers[key]
-
-
-def init_ros(args: list[str] | None) -> None:
-    """``rclpy.init`` without rcl's own log line about unusable arguments ("Failed to parse
-    global arguments"): the exception raised names the problem. A ``--log-level rcl:=...``
-    argument still sets rcl's level."""
-    level = get_logger_level(RCL_LOGGER)
-    set_logger_level(RCL_LOGGER, LoggingSeverity.FATAL)
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    finally:
-        if get_logger_level(RCL_LOGGER) == LoggingSeverity.FATAL:  # not set by --log-level
-            set_logger_level(RCL_LOGGER, level)
-
-
-def startup_message(error: Exception) -> str:
-    """One line naming why the node cannot start (rcl's source locations left out)."""
-    if isinstance(error, _rclpy.UnknownROSArgsError):
-        return f"unknown ROS arguments: {error}"
-    return " ".join(RCL_SOURCE_LOCATION.sub("", str(error)).split()) or type(error).__name__
-
-
-def main(args: list[str] | None = None) -> None:
-    """``ros2 run mrf_occupancy_ros mrf_mapper``: exits 0 on SIGINT / SIGTERM, 2 on unusable
-    arguments or parameters (a missing or malformed params file too), with one line on stderr.
-
-    Our own signal handlers only ask the spin loop to stop, so the context is still valid
-    while ``finish`` saves (its log lines reach /rosout); a second signal does not cut it short.
-    """
-    stop = threading.Event()
-    for number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(number, lambda *_: stop.set())
-    engine.load_in_background()  # the numpy engine maps until the numba kernels are loaded
-    try:
-        init_ros(args)
-        node = MrfMapperNode()
-    except (StartupError, ParameterException, _rclpy.RCLError, _rclpy.UnknownROSArgsError) as error:
-        print(f"mrf_mapper: {startup_message(error)}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=STOP_CHECK_PERIOD)
-    except ExternalShutdownException:
-        pass
-    finally:
-        node.finish()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
-if __name__ == "__main__":
-    main()

@@ -3,8 +3,8 @@
 
 Paths: ``state_path`` and ``map_save_dir`` never have '..' components, whatever sets them;
 ``map_save_dir`` set live through the parameter service must also be relative (the
-absolute folders are the ones configured at start). A relative path is relative to the
-node's working directory at start. Only the state file's own directory is written: the
+absolute folders are the ones configured at start): params.ParamSpec.check. A relative
+path is relative to the node's working directory at start. Only the state file's own directory is written: the
 file (by rename), its temporary, and an unusable file kept aside as
 ``<name>.bad-<UTC time>``.
 """
@@ -13,32 +13,29 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path, PurePath
+from pathlib import Path
+from typing import Any, Protocol
 
-from rclpy.impl.rcutils_logger import RcutilsLogger
+from ..core.config import MapperConfig
+from ..core.mapper import OnlineMapper
+from ..errors import StateError
+from ..files.params import OnBadState
+from ..files.state import read_state, restore_mapper, save_state
 
-from ..core.mapper import MapperConfig, OnlineMapper
-from ..files.params import Value
-from ..files.state import StateError, read_state, restore_mapper, save_state
-
-PATH_PARAMETERS = frozenset({"map_save_dir", "state_path"})
-REFUSE = "refuse"
-"""on_bad_state that exits at start (the other of params.BAD_STATE, start_fresh, starts empty)."""
 QUIET_THROTTLE = 60.0
 """Seconds between repeated error lines of failing autosaves (each is counted all the same)."""
 
 
-def path_error(name: str, value: Value, live: bool = False) -> str | None:
-    """Why ``value`` may not be the path parameter ``name`` (None if it may, or if ``name``
-    is not a path parameter); ``live``: set through the parameter service."""
-    if name not in PATH_PARAMETERS or not isinstance(value, str):
-        return None
-    path = PurePath(value)
-    if ".." in path.parts:
-        return f"{name} must not contain '..' components, got {value!r}"
-    if live and path.is_absolute():
-        return f"{name} set at run time must be a relative path, got {value!r}"
-    return None
+class Logger(Protocol):
+    """What the state file logs through (an rclpy node's logger)."""
+
+    def debug(self, message: str, **options: Any) -> Any: ...
+
+    def info(self, message: str, **options: Any) -> Any: ...
+
+    def warning(self, message: str, **options: Any) -> Any: ...
+
+    def error(self, message: str, **options: Any) -> Any: ...
 
 
 class StateFile:
@@ -47,9 +44,9 @@ class StateFile:
     ``path`` is made absolute at construction (relative = to the working directory then).
     """
 
-    def __init__(self, path: str | Path, on_bad_state: str, logger: RcutilsLogger):
+    def __init__(self, path: str | Path, on_bad_state: str, logger: Logger):
         self.path = Path(path).absolute()
-        self.on_bad_state = on_bad_state
+        self.on_bad_state = OnBadState.of(on_bad_state)
         self.logger = logger
         self.saves = 0
         self.failures = 0
@@ -66,7 +63,7 @@ class StateFile:
             state = read_state(self.path)
             mapper = restore_mapper(state, config)
         except StateError as error:
-            if self.on_bad_state == REFUSE:
+            if self.on_bad_state == OnBadState.REFUSE:
                 raise StateError(
                     f"{error} (on_bad_state is refuse: not starting; start_fresh would keep the file "
                     "aside and start an empty map)"

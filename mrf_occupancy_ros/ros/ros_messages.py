@@ -8,6 +8,7 @@ Stamps are float seconds; positions are metres in the map frame.
 from __future__ import annotations
 
 import array
+import importlib
 import sys
 from collections.abc import Mapping
 
@@ -20,6 +21,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from std_msgs.msg import Header
 
 from ..files.params import ParamSpec
+from ..ingest.messages import POSE_TYPES
 from ..ingest.pipeline import ScanPipeline
 
 PARAMETER_TYPES = {
@@ -29,6 +31,16 @@ PARAMETER_TYPES = {
     str: ParameterType.PARAMETER_STRING,
 }
 INT64_MAX = 2**63 - 1
+
+
+def message_class(type_name: str) -> type:
+    """The rclpy class of a message type name (``package/msg/Name``)."""
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+POSE_MESSAGES = {type_name: message_class(type_name) for type_name in POSE_TYPES}
+"""The rclpy class of each pose_type (ingest.messages.POSE_TYPES)."""
 
 
 def time_msg(stamp_ns: int) -> Time:

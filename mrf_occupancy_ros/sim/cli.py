@@ -33,10 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bags.reader import BagError
 from ..bags.typestore import TF_STATIC_TOPIC, TF_TOPIC, laser_scan, odometry, planar_transform, pose_stamped
-from ..bags.writer import SENSOR_QOS, BagWriter
+from ..bags.writer import OFFERED_SENSOR, BagWriter
 from ..core.scan import Pose2D
+from ..errors import BagError
 from ..evaluation.truth import World
 from .lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, Lidar, measure
 from .worlds import Trajectory, corridor, office
@@ -202,7 +202,7 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
                     "scan_time": 1.0 / scenario.scan_rate,
                 }
                 scan = laser_scan(stamp, lidar.frame_id, ranges, **geometry)
-                bag.write(shape.scan_topic, scan, log_time_ns=log_ns, qos=SENSOR_QOS)
+                bag.write(shape.scan_topic, scan, log_time_ns=log_ns, qos=OFFERED_SENSOR)
             elif kind == 2:
                 correction = _inverse(*(float(v) for v in drift(np.array(t))))
                 bag.write_transforms(TF_TOPIC, log_ns, [planar_transform(log_ns, "map", "odom", *correction)])

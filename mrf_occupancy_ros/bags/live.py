@@ -27,7 +27,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -36,11 +35,16 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..bags.mapping import map_bags
-from ..bags.outputs import FinalMaps
-from ..bags.plan import BagPlan, ReplayError
-from ..bags.reader import BagReader
-from ..bags.typestore import (
+from ..errors import ReplayError
+from ..evaluation.metrics import ScanView
+from ..evaluation.truth import World
+from ..files.params import NODE_NAME, Value
+from ..ingest.messages import TransformSample
+from .mapping import map_bags
+from .outputs import FinalMaps
+from .plan import BagPlan
+from .reader import BagReader
+from .typestore import (
     OCCUPANCY_GRID,
     TF_MESSAGE,
     TF_STATIC_TOPIC,
@@ -49,11 +53,7 @@ from ..bags.typestore import (
     tf_message,
     transform_stamped,
 )
-from ..bags.writer import LATCHED_QOS, mcap_file
-from ..evaluation.metrics import ScanView
-from ..evaluation.truth import World
-from ..files.params import NODE_NAME, Value
-from ..ingest.messages import TransformSample
+from .writer import OFFERED_LATCHED, mcap_file
 
 PACKAGE = "mrf_occupancy_ros"
 DISCOVERY_TIMEOUT = 30.0
@@ -176,7 +176,7 @@ def live_replay(
     with mcap_file(out / "maps.mcap") as writer:
         kept = recorder.maps if args.timeline is not None else recorder.final_pair()
         for topic, receive_ns, data in kept:
-            writer.write_serialized(topic, OCCUPANCY_GRID, receive_ns, data, LATCHED_QOS)
+            writer.write_serialized(topic, OCCUPANCY_GRID, receive_ns, data, OFFERED_LATCHED)
     writing = time.perf_counter() - writing
     maps = _final_maps(recorder, float(values["resolution"]))
     received = recorder.count("scans_received")
@@ -235,54 +235,37 @@ def _play(
     log_path: Path,
 ) -> tuple[dict[str, int], float]:
     """Publish the bag into the running node (in ``namespace``) and wait for its final maps."""
-    try:
-        import rclpy
+    try:  # rclpy is needed here only: an offline replay runs without it
         from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-        from nav_msgs.msg import OccupancyGrid, Odometry
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
+        from nav_msgs.msg import OccupancyGrid
         from sensor_msgs.msg import LaserScan
         from tf2_msgs.msg import TFMessage
+
+        from ..ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS, RELIABLE_QOS
+        from ..ros.ros_messages import POSE_MESSAGES
+        from ..ros.session import RosSession
     except ImportError as error:
         raise ReplayError(f"--live needs rclpy and the ROS 2 messages: {error}") from None
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("mrf_replay_live", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    session = RosSession()
+    node = session.create_node("mrf_replay_live")
+    session.spin_in_background()
     try:
-        reliable = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(
-            depth=10,
-            reliability=QoSReliabilityPolicy.RELIABLE,
-            durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        pose_classes = {
-            "geometry_msgs/msg/PoseStamped": PoseStamped,
-            "geometry_msgs/msg/PoseWithCovarianceStamped": PoseWithCovarianceStamped,
-            "nav_msgs/msg/Odometry": Odometry,
-        }
-        publishers = {plan.scan_topic: node.create_publisher(LaserScan, f"{namespace}/scan", reliable)}
+        publishers = {plan.scan_topic: node.create_publisher(LaserScan, f"{namespace}/scan", RELIABLE_QOS)}
         if plan.pose_topic is None:
             for topic in (TF_TOPIC, TF_STATIC_TOPIC):
-                qos = latched if topic == TF_STATIC_TOPIC else reliable
+                qos = LATCHED_QOS if topic == TF_STATIC_TOPIC else RELIABLE_QOS
                 publishers[topic] = node.create_publisher(TFMessage, f"{namespace}{topic}", qos)
         else:
             publishers[plan.pose_topic] = node.create_publisher(
-                pose_classes[plan.pose_type], f"{namespace}/pose", reliable
+                POSE_MESSAGES[plan.pose_type], f"{namespace}/pose", RELIABLE_QOS
             )
         subscriptions = [
             node.create_subscription(
-                OccupancyGrid, f"{namespace}{topic}", recorder.on_map(topic), latched, raw=True
+                OccupancyGrid, f"{namespace}{topic}", recorder.on_map(topic), LATCHED_QOS, raw=True
             )
             for topic in ("/map", "/map_raw")
         ]
-        node.create_subscription(DiagnosticArray, "/diagnostics", recorder.on_diagnostics, 10)
+        node.create_subscription(DiagnosticArray, "/diagnostics", recorder.on_diagnostics, DIAGNOSTICS_DEPTH)
 
         def connected() -> bool:
             return all(p.get_subscription_count() > 0 for p in publishers.values()) and all(
@@ -336,10 +319,7 @@ def _play(
         _wait(final_maps_received, SETTLE_TIMEOUT + 3 * period, process, log_path, "to publish its maps")
         return sent, time.monotonic() - started
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
-        spinner.join(timeout=5.0)
+        session.close()
 
 
 def _wait(
