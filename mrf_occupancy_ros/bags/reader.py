@@ -12,18 +12,28 @@ Every failure to open or read a bag is a BagError with a one-line message.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rosbags.highlevel import AnyReader
+import apsw  # rosbags' sqlite3 storage engine (a dependency of rosbags)
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Qos
 from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1 import ReaderError as Ros1ReaderError
 from rosbags.rosbag2 import Reader as Ros2Reader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, TypesysError, get_typestore
 
 from ..errors import BagError
+
+try:  # rosbags' zstd: the standard library's from Python 3.14, its backport before
+    from compression.zstd import ZstdError
+except ImportError:
+    from backports.zstd import ZstdError
 from .typestore import ROS1_TF_MESSAGE, TF_MESSAGE, TYPESTORE
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
@@ -31,10 +41,31 @@ ROS2_FILE_SUFFIXES = (".mcap", ".db3")
 JAZZY_NAMES = {ROS1_TF_MESSAGE: TF_MESSAGE}
 """ROS 1 message types whose ROS 2 counterpart has another name."""
 
-_READ_ERRORS = (Exception,)
-"""What reading may raise: rosbags' own errors, and on corrupt data whatever its parsers
-hit (struct.error, OverflowError, UnicodeDecodeError, ...). Only rosbags code runs inside
-the guarded blocks, so this does not hide errors of ours."""
+_READ_ERRORS: tuple[type[BaseException], ...] = (
+    # rosbags' own: a bag it cannot open, a record it cannot parse, a type it cannot build
+    AnyReaderError,
+    Ros1ReaderError,
+    Ros2ReaderError,
+    SerdeError,
+    TypesysError,
+    # what rosbags' parsers let through on corrupt bytes (a random-corruption sweep of mcap,
+    # sqlite3 and ROS 1 bags, 1500 trials, met all but the last three of these)
+    apsw.Error,  # a corrupt .db3 page
+    TypeError,  # a NULL where a .db3 holds its schema version
+    struct.error,  # a record cut short
+    ValueError,  # UnicodeDecodeError of a name or metadata.yaml, a bad enum value
+    OverflowError,  # a length field beyond any file
+    MemoryError,  # a length field that asks for gigabytes
+    AssertionError,  # ROS 1 record headers are checked with assert
+    KeyError,  # a connection id no index names
+    IndexError,
+    EOFError,
+    OSError,  # and bz2's "Invalid data stream"
+    ZstdError,
+    RuntimeError,  # lz4 frame errors
+)
+"""What reading a bag may raise. Only rosbags code runs inside the guarded blocks, so these
+become a one-line BagError without hiding errors of ours."""
 
 
 @dataclass(frozen=True)

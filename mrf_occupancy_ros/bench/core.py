@@ -20,6 +20,7 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Header
 
+from ..bags.replay import package_share
 from ..core.config import MapperConfig
 from ..core.grid import CellBox
 from ..core.mapper import OnlineMapper
@@ -27,14 +28,12 @@ from ..core.modes import Engine
 from ..core.scan import LaserScan, Pose2D
 from ..core.sensor_model import SensorModel
 from ..datasets.carmen import parse_log, read_lines
-from ..errors import CarmenError, ParamsError, Rejected
+from ..errors import CarmenError, Rejected
 from ..files.params import load_params_file, mapper_config
 from ..ros.ros_messages import map_metadata, occupancy_grid, time_msg
 from .scans import BUILDING_SIZE, RESOLUTION, Workload
 
 Scans = Sequence[tuple[LaserScan, Pose2D]]
-REPO = Path(__file__).resolve().parents[2]
-REAL_DATA_PARAMS = REPO / "config" / "real_lidar.yaml"
 PUBLISH_MAP_CELLS = 4000
 """Side of the map (cells) whose OccupancyGrid messages are built."""
 LARGE_MAP_SIZE = 400.0
@@ -172,10 +171,12 @@ def publishing(workload: Workload, repeats: int, engine: Engine) -> dict[str, fl
 def real_logs(datasets: Path, engine: Engine, log: Callable[[str], None]) -> dict[str, dict[str, float]]:
     """Item 6: each CARMEN log of ``datasets`` (``*/*.log.gz``) replayed through insert_scan
     with config/real_lidar.yaml; parsing is timed apart from mapping."""
-    try:
-        config = mapper_config(load_params_file(REAL_DATA_PARAMS))
-    except (ParamsError, ValueError):
+    params = package_share("config", "real_lidar.yaml")
+    if params is None:
+        log("mrf_bench: config/real_lidar.yaml is not installed: the real logs use the default parameters")
         config = MapperConfig()
+    else:
+        config = mapper_config(load_params_file(params))
     results = {}
     for path in sorted(datasets.glob("*/*.log.gz")) if datasets.is_dir() else []:
         started = time.perf_counter()

@@ -38,9 +38,9 @@ from .live import live
 from .plot import write_plot
 from .scans import RESOLUTION, hokuyo_scans
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_DATASETS = REPO.parent / "shared" / "datasets"
-DEFAULT_CREF = REPO.parent / "shared" / "cref"
+DEFAULT_DATASETS = Path("../shared/datasets")
+"""The shared CARMEN logs, beside the checkout the benchmark is run from (as `make bench` does)."""
+DEFAULT_CREF = Path("../shared/cref")
 TARGETS = {
     "filtered_scans_per_s": 400.0,
     "filter_cost_ratio": 1.5,
@@ -228,9 +228,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scans", type=int, default=200, help="scans in the workload")
     parser.add_argument("--repeats", type=int, default=7, help="timed runs per measurement")
     parser.add_argument("--live-seconds", type=float, default=60.0, help="0 skips the live item")
-    parser.add_argument("--datasets", type=Path, default=DEFAULT_DATASETS, help="CARMEN logs, */*.log.gz")
+    parser.add_argument(
+        "--datasets", type=Path, default=DEFAULT_DATASETS,
+        help="CARMEN logs, */*.log.gz (default ../shared/datasets)",
+    )  # fmt: skip
     parser.add_argument("--numpy", action="store_true", help="the numpy reference path, not numba")
-    parser.add_argument("--cref", type=Path, default=DEFAULT_CREF, help="the C reference mapper's folder")
+    parser.add_argument(
+        "--cref", type=Path, default=DEFAULT_CREF,
+        help="the C reference mapper's folder (default ../shared/cref)",
+    )  # fmt: skip
     parser.add_argument(
         "--scale-out", type=int, default=0, metavar="BAGS",
         help="7. map BAGS office bags in-process and on 1 and 2 Dask workers (0: skip; make bench: 8)",

@@ -46,7 +46,7 @@ START_NS = 1_700_000_000 * 1_000_000_000
 LEAD_TIME = 0.25
 """Seconds of poses before the first scan and after the last one."""
 NS = 1_000_000_000
-POSE_TYPES = ("pose", "odom", "tf")
+POSE_KINDS = ("pose", "odom", "tf")
 DRIFT = (0.02, -0.01, 0.004)
 """Odometry drift of the ``tf`` shape: metres, metres, radians per second of driving."""
 LOCALISER_RATE = 10.0
@@ -140,8 +140,8 @@ def simulate(
     """Write the bag of ``world_name`` to ``out`` (a new rosbag2 directory, or with
     ``shape.ros1`` a ROS 1 .bag file); raises BagError."""
     shape = shape or Shape(pose_type=pose_type)
-    if shape.pose_type not in POSE_TYPES:
-        raise BagError(f"pose type must be one of {', '.join(POSE_TYPES)}, got {shape.pose_type!r}")
+    if shape.pose_type not in POSE_KINDS:
+        raise BagError(f"pose type must be one of {', '.join(POSE_KINDS)}, got {shape.pose_type!r}")
     out = Path(out)
     if not shape.ros1:
         return _simulate(world_name, out, storage, seed, shape)
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     parser.add_argument(
-        "--pose-type", choices=POSE_TYPES, default="pose",
+        "--pose-type", choices=POSE_KINDS, default="pose",
         help="/pose PoseStamped, /odom Odometry, or tf: /tf and /tf_static as a real robot records them",
     )  # fmt: skip
     parser.add_argument("--scan-topic", default="/scan", help="LaserScan topic (/scan)")
