@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from mrf_occupancy_ros.core import compiled
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
+from mrf_occupancy_ros.core.filter_edge import edge_at
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.raycast import traverse
@@ -104,6 +105,13 @@ CONFIGS = {
         output=OutputConfig(output_mode="scale"),
         clamp=True,
     ),
+    "edge3": MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="edge")),
+    "edge5_scale_clamp": MapperConfig(
+        resolution=0.1,
+        filter=FilterConfig(size=5, filter_mode="edge"),
+        output=OutputConfig(output_mode="scale"),
+        clamp=True,
+    ),
 }
 
 
@@ -125,6 +133,26 @@ def test_compiled_and_numpy_maps_are_bit_identical(name):
         assert fast.filtered_known.sum() > fast.observed.sum()
     else:
         assert np.array_equal(fast.filtered_known, fast.observed)
+
+
+@pytest.mark.parametrize("size", [3, 5])
+def test_the_compiled_edge_values_are_the_numpy_ones_bit_for_bit(size):
+    """compiled.edge_values against filter_edge.edge_at at every cell of a mapped grid,
+    whose layers hold walls, noise hits, free space and unobserved cells."""
+    config = MapperConfig(resolution=0.1, filter=FilterConfig(size=size, filter_mode="edge"), clamp=True)
+    mapper = OnlineMapper(config)
+    mapper.set_engine(Engine.NUMPY)
+    for scan, pose in hokuyo_like(11, 60, config.sensor.clear_on_no_return):
+        mapper.insert_scan(scan, pose)
+    raw, filtered, observed = (mapper.grid[name].reshape(-1) for name in ("raw", "filtered", "observed"))
+    width, gate = mapper.grid["raw"].shape[1], mapper.rule.gate
+    cells = np.arange(raw.size)
+    fast = compiled.edge_values(cells, raw, filtered, observed, width, mapper.kernel, tuple(gate))
+    reference = edge_at(cells, raw, filtered, observed, width, gate, mapper.kernel)
+    assert fast.dtype == reference.dtype == np.float32
+    assert fast.tobytes() == reference.tobytes()
+    published = fast[observed]  # every branch of the rule is taken
+    assert (published > gate.occupied_above).sum() > 100 and (published < 0).sum() > 1000
 
 
 def test_without_the_filter_only_the_raw_map_is_kept():

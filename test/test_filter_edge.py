@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 from test_compiled import hokuyo_like
 
-from mrf_occupancy_ros.core import cell_update, compiled
+from mrf_occupancy_ros.core import compiled
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
 from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_odds
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.kernel import mrf_kernel
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.core.modes import Engine
 from tools.heldout_maps import wins
 
 GATE = gate_thresholds(0.65, log_odds(0.9))
@@ -78,20 +79,19 @@ CONFIGS = {
 
 
 @pytest.mark.parametrize("name", CONFIGS)
-def test_the_online_map_is_the_edge_map_of_the_online_layers(name: str, monkeypatch):
-    """Per scan only cells near the scan are refreshed, by the numpy path even where the
-    compiled engine is asked for (it has no edge mode); the result is G of the whole map."""
+def test_the_online_map_is_the_edge_map_of_the_online_layers(name: str):
+    """Per scan only cells near the scan are refreshed, by the compiled engine (edge_values)
+    and by the numpy one alike, bit for bit; the result is G of the whole map."""
     config = CONFIGS[name]
-
-    def refuse(*args):
-        raise AssertionError("the compiled engine has no edge mode")
-
-    mapper, gated = OnlineMapper(config), OnlineMapper(config)
+    mapper, reference, gated = OnlineMapper(config), OnlineMapper(config), OnlineMapper(config)
     assert mapper._kernels() is (compiled if compiled.AVAILABLE else None)
-    assert "edge" not in cell_update.COMPILED_FILTER_MODES
-    monkeypatch.setattr(compiled, "apply_cells", refuse)
+    reference.set_engine(Engine.NUMPY)
     for scan, pose in hokuyo_like(3, 30, False):
         mapper.insert_scan(scan, pose)
+        reference.insert_scan(scan, pose)
+    assert mapper.compiled_scans == (30 if compiled.AVAILABLE else 0) and reference.compiled_scans == 0
+    for layer, array in mapper.grid.layers.items():
+        assert array.tobytes() == reference.grid[layer].tobytes(), layer
     out = config.output
     shown = published_log_odds(
         "edge", mapper.raw, mapper.filtered, mapper.observed, mapper.rule.gate, kernel=mapper.kernel
@@ -101,7 +101,6 @@ def test_the_online_map_is_the_edge_map_of_the_online_layers(name: str, monkeypa
     )
     assert np.array_equal(mapper.filtered_values, expected)
     assert np.array_equal(mapper.published_log_odds(), shown)
-    monkeypatch.undo()
     gated.set_filter(FilterConfig(config.filter.kernel_mode, config.filter.size, config.filter.sigma2,
                                   config.filter.exact_eps, "gated"))  # fmt: skip
     for scan, pose in hokuyo_like(3, 30, False):

@@ -38,9 +38,10 @@ from .grid import CellBox, box_slices
 from .modes import FilterMode, OutputMode
 from .sensor_model import ScanCells, ScanUpdate
 
-COMPILED_FILTER_MODES = frozenset({FilterMode.LINEAR, FilterMode.GATED})
-"""The filter modes compiled.apply_cells implements; a rule of any other mode is applied by
-the numpy reference, whatever the engine."""
+COMPILED_FILTER_MODES = frozenset({FilterMode.LINEAR, FilterMode.GATED, FilterMode.EDGE})
+"""The filter modes the compiled kernels implement (the edge mode's values by
+compiled.edge_values); a rule of any other mode is applied by the numpy reference,
+whatever the engine."""
 FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
 """The layers compiled.apply_cells updates, in its argument order."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
@@ -174,7 +175,8 @@ def apply_cells(
     if rule.filter_enabled and not (trinary and rule.value_radius == rule.radius):
         radius = rule.value_radius
         dilated = kernels.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
-        _refresh_filtered_values(layers, grid_box, ScanCells(box.dilated(radius), dilated, _NO_DELTA), rule)
+        targets = ScanCells(box.dilated(radius), dilated, _NO_DELTA)
+        _refresh_filtered_values(layers, grid_box, targets, rule, kernels)
 
 
 def apply_cells_numpy(
@@ -286,15 +288,22 @@ def refresh_values(
 
 
 def _refresh_filtered_values(
-    layers: Mapping[str, np.ndarray], grid_box: CellBox, targets: ScanCells, rule: UpdateRule
+    layers: Mapping[str, np.ndarray],
+    grid_box: CellBox,
+    targets: ScanCells,
+    rule: UpdateRule,
+    kernels: ModuleType | None = None,
 ) -> None:
-    """filtered_values at the cells of ``targets`` (their delta unused) from the layers."""
+    """filtered_values at the cells of ``targets`` (their delta unused) from the layers, the
+    edge mode's by the compiled ``kernels`` when given."""
     flat = grid_index(targets, grid_box)
-    names = ("raw", "filtered", "observed")
-    published = published_at(
-        rule.filter_mode, flat, *(_flat(layers[name]) for name in names), grid_box.x1 - grid_box.x0,
-        rule.gate, rule.kernel,
-    )  # fmt: skip
+    raw, filtered, observed = (_flat(layers[name]) for name in ("raw", "filtered", "observed"))
+    width = grid_box.x1 - grid_box.x0
+    if kernels is not None and rule.filter_mode == FilterMode.EDGE:
+        published = kernels.edge_values(flat, raw, filtered, observed, width, rule.kernel, tuple(rule.gate))
+    else:
+        mode = rule.filter_mode
+        published = published_at(mode, flat, raw, filtered, observed, width, rule.gate, rule.kernel)
     # Beyond the kernel radius (the gate's margin when r = 0) a target may be unknown.
     _flat(layers["filtered_values"])[flat] = rule.values(published, _flat(layers["filtered_known"])[flat])
 

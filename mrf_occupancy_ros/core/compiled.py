@@ -12,6 +12,8 @@
   the same order per cell (L in float32; v_n (*) D summed in float64, taps in C order,
   then added to F once in float32). With ``gated`` the filtered values show the gated
   map of filter_modes (max(F, t+) at kept cells, float32 comparisons) instead of F.
+- ``edge_values``: the edge mode's published log-odds at listed cells (filter_edge), the
+  per-cell float operations of filter_edge.edge_at.
 - ``dilated_cells``: the scan's cells grown by the kernel radius, each once.
 
 A scan's cells are tracked in bitmaps over the scan box (one bit per cell), the filter's
@@ -486,6 +488,75 @@ def _gate_run(
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
 
 
+@_jit_inline
+def _near(cell: int, dy: int, dx: int, grid_width: int, last: int) -> np.uint64:
+    """The flat index (dy, dx) from ``cell``, clipped into the layers as filter_edge.edge_at
+    clips it (a clipped index lands on an unobserved border cell)."""
+    return np.uint64(min(max(cell + dy * grid_width + dx, 0), last))
+
+
+@_jit
+def edge_values(
+    cells: np.ndarray, raw: np.ndarray, filtered: np.ndarray, observed: np.ndarray, grid_width: int,
+    kernel: np.ndarray, bounds: tuple,
+) -> np.ndarray:  # fmt: skip
+    """G of the edge mode (filter_edge) at flat indices ``cells`` of the flat layers, with
+    the float operations of filter_edge.edge_at in its order: max(F, t+) on the structure S,
+    min(F, t-) beside S, else the kernel's float64 average (taps in C order) over the cell
+    (if observed) and its observed neighbours the raw map does not call occupied, in float32.
+    ``bounds``: filter_modes.GateThresholds as a tuple.
+
+    S is a raw-occupied cell the gate keeps (_kept), or an unobserved cell that F calls
+    occupied or that lies between two raw-occupied cells on a row, column or diagonal. It is
+    tested in this loop's body, not in a helper taking the layers: numba counts references
+    to arrays passed to a helper, which here cost more than the test itself."""
+    occupied_above, confident_above, seen_free_below, kept_floor, beside_ceiling = bounds
+    last = raw.size - 1
+    size = kernel.shape[0]
+    radius = size // 2
+    values = np.empty(cells.size, dtype=np.float32)
+    for i in range(cells.size):
+        cell = cells[i]
+        in_structure = beside = False
+        for k in range(10):  # k = 0: the cell itself, then its 8 neighbours
+            if beside or (k > 0 and in_structure) or k == 5:
+                continue
+            dy, dx = (0, 0) if k == 0 else ((k - 1) // 3 - 1, (k - 1) % 3 - 1)
+            at = _near(cell, dy, dx, grid_width, last)
+            if observed[at]:
+                found = raw[at] > occupied_above and _kept(
+                    raw, observed, int(at), grid_width, occupied_above, confident_above, seen_free_below
+                )
+            else:
+                found = filtered[at] > occupied_above
+                for ly, lx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                    ahead = _near(int(at), ly, lx, grid_width, last)
+                    behind = _near(int(at), -ly, -lx, grid_width, last)
+                    found |= (observed[ahead] and raw[ahead] > occupied_above) and (
+                        observed[behind] and raw[behind] > occupied_above
+                    )
+            if k == 0:
+                in_structure = found
+            else:
+                beside = found
+        value = filtered[np.uint64(cell)]
+        if in_structure:
+            values[i] = max(value, kept_floor)
+        elif beside:
+            values[i] = min(value, beside_ceiling)
+        else:
+            total = 0.0
+            weight = 0.0
+            for a in range(size):
+                for b in range(size):
+                    at = _near(cell, a - radius, b - radius, grid_width, last)
+                    if observed[at] and ((a == radius and b == radius) or raw[at] <= occupied_above):
+                        total += kernel[a, b] * np.float64(raw[at])
+                        weight += kernel[a, b]
+            values[i] = np.float32(total / weight) if weight > 0.0 else np.float32(0.0)
+    return values
+
+
 @_jit
 def dilated_cells(index: np.ndarray, width: int, height: int, radius: int) -> np.ndarray:
     """Ascending flat indices, in the box grown by ``radius`` on every side, of the cells
@@ -516,7 +587,8 @@ def warm_up() -> None:
     layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy())
     bounds = (-one, one, one, -one, one, -one, one)
     apply_cells(index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True), bounds)
-    dilated_cells(index, 3, 2, 1)
+    dilated = dilated_cells(index, 3, 2, 1)
+    edge_values(dilated, layer32, layer32, flags, 5, kernel, (one, one, -one, one, one))
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]
     walk_rays(np.array([0.5, 0.5]), np.array([[2.5, 1.5]]), np.array([True]), 0, 1, 0, 0, 3, *bitmaps[:2])
     merged_cells(*bitmaps)

@@ -157,8 +157,7 @@ def _combine(
     structure: np.ndarray, beside: np.ndarray, filtered: np.ndarray, average: np.ndarray, gate: GateThresholds
 ) -> np.ndarray:
     """max(F, t+) on S, min(F, t-) beside it, the free-side average elsewhere."""
-    below = np.nextafter(gate.occupied_above, np.float32(-np.inf))
-    outside = np.where(beside, np.minimum(filtered, below), average)
+    outside = np.where(beside, np.minimum(filtered, gate.beside_ceiling), average)
     return np.where(structure, np.maximum(filtered, gate.kept_floor), outside)
 
 

@@ -67,6 +67,7 @@ class GateThresholds(NamedTuple):
     confident_above: np.float32  # (1 + m) l_occ
     seen_free_below: np.float32  # -(1 + m) l_occ
     kept_floor: np.float32  # t+, the least float32 above t_occ
+    beside_ceiling: np.float32  # t-, the greatest float32 below t_occ (the edge mode's)
 
 
 def value_radius(mode: str, kernel_radius: int) -> int:
@@ -86,7 +87,8 @@ def gate_thresholds(occupied_thresh: float, l_occ: float, clamp_min: float | Non
     if clamp_min is not None:
         seen_free_below = max(seen_free_below, np.nextafter(np.float32(clamp_min), np.float32(np.inf)))
     kept_floor = np.nextafter(occupied_above, np.float32(np.inf))
-    return GateThresholds(occupied_above, confident, seen_free_below, kept_floor)
+    beside_ceiling = np.nextafter(occupied_above, np.float32(-np.inf))
+    return GateThresholds(occupied_above, confident, seen_free_below, kept_floor, beside_ceiling)
 
 
 def published_log_odds(
