@@ -174,7 +174,8 @@ UNUSABLE = [
     (["-p", "free_thresh:=0.9"], "free_thresh"),  # above occupied_thresh
     (["-p", "laser_x:=1"], "laser_x"),  # an integer for a double
     (["-p", "kernel_mode:=bogus"], "kernel_mode must be one of"),
-    (["-p", "resolution:=-1.0"], "resolution"),
+    (["-p", "resolution:=-1.0"], "resolution := -1.0: Parameter resolution out of range Min: 0.001"),
+    (["-p", "kernel_size:=4"], "kernel_size := 4: The parameter value for kernel_size is not a valid step"),
     (["-p", "map_frame:=''"], "map_frame must be a non-empty frame id"),
     (["--log-level", "loud"], "Couldn't parse log level"),  # refused by rcl_init
     (["--no-such-flag"], "unknown ROS arguments"),

@@ -23,6 +23,10 @@ STOP_CHECK_PERIOD = 0.1
 """Seconds between checks for a stop request (SIGINT / SIGTERM) while spinning."""
 RCL_SOURCE_LOCATION = re.compile(r",? at \S+:\d+")
 """The ``, at /path/file.c:123`` parts of an rcl error message."""
+INVALID_VALUE = re.compile(
+    r"Invalid parameter value \((?P<value>.*)\) for parameter\. Reason: (?P<reason>.*): (?P<name>[^:]+)$"
+)
+"""rclpy's InvalidParameterValueException text: value, reason, then the parameter's name."""
 STARTUP_ERRORS = (StartupError, ParameterException, _rclpy.RCLError, _rclpy.UnknownROSArgsError)
 
 
@@ -30,6 +34,9 @@ def startup_message(error: Exception) -> str:
     """One line naming why the node cannot start (rcl's source locations left out)."""
     if isinstance(error, _rclpy.UnknownROSArgsError):
         return f"unknown ROS arguments: {error}"
+    invalid = INVALID_VALUE.match(str(error)) if isinstance(error, ParameterException) else None
+    if invalid:  # rclpy names the parameter last: "name := value: reason" reads as it was set
+        return f"{invalid['name']} := {invalid['value']}: {invalid['reason']}"
     return " ".join(RCL_SOURCE_LOCATION.sub("", str(error)).split()) or type(error).__name__
 
 
