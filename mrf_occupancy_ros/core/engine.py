@@ -24,6 +24,7 @@ _loaded = threading.Event()
 _kernels: ModuleType | None = None
 _loader: threading.Thread | None = None
 _helper: ThreadPoolExecutor | None = None
+_CORES = os.cpu_count() or 1  # asked once: os.cpu_count() costs 0.04 ms, a tenth of a scan's rays
 load_seconds: float | None = None
 """How long loading (or compiling) the kernels took, once they are loaded."""
 load_error: str | None = None
@@ -79,7 +80,7 @@ def helper() -> ThreadPoolExecutor | None:
     """One worker thread for the half of a scan's kernels the caller does not run itself
     (the kernels release the GIL), or None on a machine with one core."""
     global _helper
-    if (os.cpu_count() or 1) < 2:
+    if _CORES < 2:
         return None
     with _lock:
         if _helper is None:
