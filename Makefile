@@ -65,11 +65,12 @@ bench: $(STAMP)
 
 # The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.
 soak: $(STAMP)
-	$(BIN)/python -m pytest -m soak -s test/test_soak.py
+	$(BIN)/python -m pytest -m soak -s test/component/test_soak.py
 
-# The fuzz tests with 20 times the streams of `make test` (fresh random ones): >= 10,000 messages to the node.
+# The fuzz tests at 20 times their full size (fresh random streams; `make test` runs a few derandomised
+# ones): 3,600 streams to the core and 280 to the node, >= 10,000 messages to each.
 fuzz: $(STAMP)
-	MRF_FUZZ_SCALE=20 $(BIN)/python -m pytest -s test/test_fuzz_core.py test/test_fuzz_node.py
+	MRF_FUZZ_SCALE=20 $(BIN)/python -m pytest -s test/unit/test_fuzz_core.py test/component/test_fuzz_node.py
 
 clean:
 	rm -rf $(VENV) build install log mrf_output .pytest_cache

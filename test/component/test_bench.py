@@ -5,8 +5,10 @@ left to the benchmark itself (--live-seconds 0)."""
 import gzip
 import importlib.util
 import json
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ElementTree
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +19,7 @@ from mrf_occupancy_ros.bench import native as bench_native
 from mrf_occupancy_ros.bench.live import cpu_seconds
 from mrf_occupancy_ros.bench.scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
 from mrf_occupancy_ros.core.modes import Engine
-
-ROOT = Path(__file__).resolve().parent.parent
+from support.paths import CREF, needs
 
 
 @pytest.fixture(scope="module")
@@ -69,12 +70,36 @@ def test_real_logs_are_replayed(tmp_path):
     assert bench_core.real_logs(tmp_path / "absent", engine=Engine.NUMBA, log=print) == {}
 
 
-def test_cpu_seconds_of_this_process_grow():
-    import os
+BURN_CPU = """
+import sys, time
+while time.process_time() < float(sys.argv[1]):
+    pass
+print(time.process_time(), flush=True)
+sys.stdin.read()
+"""
+"""Burns CPU until its process time reaches argv[1] s, prints it, then idles until stdin closes."""
 
-    before = cpu_seconds(os.getpid())
+
+def test_cpu_seconds_are_the_user_and_system_time_the_kernel_counts():
+    """cpu_seconds(pid) (what the live item reads of the node) is the process's user +
+    system time: that of this process as os.times() reports it, and that of another process
+    as the CPU it burnt (process_time in it), to a clock tick."""
+    tick = 1.0 / os.sysconf("SC_CLK_TCK")
     sum(k * k for k in range(300_000))
-    assert cpu_seconds(os.getpid()) > before >= 0.0
+    low = os.times()
+    ours = cpu_seconds(os.getpid())
+    high = os.times()
+    assert low.user + low.system - tick <= ours <= high.user + high.system + tick
+    burner = subprocess.Popen(
+        [sys.executable, "-c", BURN_CPU, "0.3"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        burnt = float(burner.stdout.readline())  # it has burnt that much and waits for its stdin
+        theirs = cpu_seconds(burner.pid)
+        assert burnt >= 0.3
+        assert burnt - 2 * tick <= theirs <= burnt + 2 * tick, (theirs, burnt)
+    finally:
+        burner.communicate("", timeout=60)
 
 
 def test_the_command_writes_json_markdown_and_svg(tmp_path, capsys):
@@ -132,9 +157,6 @@ def test_bad_arguments_exit_2_with_one_line(argv, tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-CREF = ROOT.parent / "shared" / "cref"
-
-
 def test_scan_files_round_trip_and_drop_no_returns_without_clearing(workload, tmp_path):
     path = tmp_path / "scans.bin"
     bench_native.write_scan_file(path, workload.scans, clearing=True)
@@ -151,7 +173,7 @@ def test_scan_files_round_trip_and_drop_no_returns_without_clearing(workload, tm
     assert np.isnan(skipped[np.isinf(workload.scans[0][0].ranges)]).all()
 
 
-@pytest.mark.skipif(not (CREF / "ref_mapper.c").is_file(), reason="../shared/cref is not here")
+@needs(CREF / "ref_mapper.c")
 def test_the_c_reference_maps_the_same_scans_into_the_same_raw_classes(workload):
     result = bench_native.compare(workload.scans, "building", CREF / "ref_mapper.c", 0.05, 1)
     assert (result["scans"], result["beams"]) == (4, 1081)

@@ -16,8 +16,8 @@ from mrf_occupancy_ros.bags.reader import read_messages
 from mrf_occupancy_ros.datasets.carmen_import import main
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.ingest.messages import header_stamp, pose_from_msg
+from support.paths import CONFIG
 
-ROOT = Path(__file__).resolve().parent.parent
 ROOM = 4.0  # the synthetic laser stands at the centre of a square room this wide (m)
 
 
@@ -156,7 +156,7 @@ def test_synthesised_stamps_map_exactly_what_the_log_stamps_map(tmp_path: Path) 
     write_log(tmp_path / "zero.log", ipc=BROKEN["all zero"])
     assert main([str(tmp_path / "good.log"), str(tmp_path / "good")]) == 0
     assert main([str(tmp_path / "zero.log"), str(tmp_path / "zero")]) == 0
-    values = load_params_file(ROOT / "config" / "real_lidar.yaml")
+    values = load_params_file(CONFIG / "real_lidar.yaml")
     good, zero = (map_bags([plan_bag(tmp_path / name)], values).mapper for name in ("good", "zero"))
     np.testing.assert_array_equal(good.raw, zero.raw)
     np.testing.assert_array_equal(good.filtered_values, zero.filtered_values)

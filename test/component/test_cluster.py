@@ -11,7 +11,6 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,10 +23,8 @@ from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.replay import main
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
+from support.paths import CORRIDOR, CORRIDOR_PARAMS
 
-ROOT = Path(__file__).resolve().parent.parent
-CORRIDOR = ROOT / "bags" / "corridor"
-CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
 LAYERS = ("raw", "filtered", "observed", "filtered_known", "raw_values", "filtered_values")
 LOOPBACK = "tcp://127.0.0.1:"
 

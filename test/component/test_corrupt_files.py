@@ -15,8 +15,7 @@ import pytest
 
 from mrf_occupancy_ros.bags.replay import main
 from mrf_occupancy_ros.sim.cli import simulate
-
-CORRIDOR = Path(__file__).resolve().parent.parent / "bags" / "corridor"
+from support.paths import CORRIDOR
 
 
 def cut_in_half(path: Path) -> None:

@@ -1,5 +1,5 @@
 """Fuzzing the mrf_mapper node over real DDS: hypothesis streams of valid and malformed
-scans and poses (fuzz_messages), sent one at a time to the node in-process; a core
+scans and poses (support.fuzzing), sent one at a time to the node in-process; a core
 pipeline fed only the valid messages is the reference.
 
 Invariants: no callback fails (no internal error), a message that integrates no scan
@@ -13,74 +13,63 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 from typing import Any
 
-import fuzz_messages
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
-from dds_helpers import FAST, Harness, laser_scan, ros_context, send
 from diagnostic_msgs.msg import DiagnosticArray
-from fuzz_messages import (
-    BUFFER_SPAN,
-    MAX_CELLS,
-    Event,
-    Scan,
-    StreamRunner,
-    check_invariants,
-    events,
-    fingerprint,
-)
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import PoseStamped, Quaternion
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Header
 
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.params import pipeline_from_params
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ros.node import MrfMapperNode
+from support import fuzzing
+from support.dds import FAST, Harness, next_domain_id, ros_context, send
+from support.fuzzing import (
+    BUFFER_SPAN,
+    DERANDOMIZE,
+    MAX_CELLS,
+    Event,
+    Scan,
+    StreamRunner,
+    check_invariants,
+    events,
+    examples,
+    fingerprint,
+)
+from support.ros_messages import header, laser_scan, pose_stamped, time_from_ns
 
 pytestmark = pytest.mark.dds
 
-SCALE = float(os.environ.get("MRF_FUZZ_SCALE", "1"))
-STREAMS = round(14 * SCALE)
-MIN_MESSAGES = 500
+STREAMS = examples(quick=7, full=14)
+MIN_MESSAGES = round(500 * STREAMS / 14)
+"""Messages the streams must send the node, 500 every 14 streams: make fuzz (280 streams)
+10,000, make test (7) 250."""
 OVERRIDES = {"max_cells": MAX_CELLS, "pose_buffer_span": BUFFER_SPAN, "max_scan_wait": 0.1}
-DOMAIN_ID = 63
-"""Of the node tests' 40-69, above those next_domain_id() hands out (40-62 in a full run)."""
 EXPIRY = 0.15
 """Seconds an Advance event spins the node: longer than max_scan_wait, so waiting scans expire."""
 
 
-def header(stamp_ns: int, frame_id: str) -> Header:
-    sec, nanosec = fuzz_messages.stamp_fields(stamp_ns)
-    return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-
 def scan_msg(scan: Scan, stamp_ns: int) -> LaserScan:
-    return laser_scan(header(stamp_ns, "laser"), scan)
+    return laser_scan(header(time_from_ns(stamp_ns), "laser"), scan)
 
 
-def pose_msg(pose: fuzz_messages.Pose, stamp_ns: int) -> PoseStamped:
-    return PoseStamped(
-        header=header(stamp_ns, pose.frame),
-        pose=Pose(
-            position=Point(x=pose.x, y=pose.y, z=pose.z),
-            orientation=Quaternion(x=pose.qx, y=pose.qy, z=pose.qz, w=pose.qw),
-        ),
-    )
+def pose_msg(pose: fuzzing.Pose, stamp_ns: int) -> PoseStamped:
+    orientation = Quaternion(x=pose.qx, y=pose.qy, z=pose.qz, w=pose.qw)
+    return pose_stamped(header(time_from_ns(stamp_ns), pose.frame), pose.x, pose.y, pose.z, orientation)
 
 
 def test_the_node_maps_the_valid_messages_of_fuzzed_streams() -> None:
     values = {**params.defaults(), "resolution": 0.1, **OVERRIDES}
     reference = pipeline_from_params(OnlineMapper(params.mapper_config(values)), values)
-    with ros_context(DOMAIN_ID) as context:
+    with ros_context(next_domain_id()) as context:
         overrides = [Parameter(name, value=value) for name, value in {**FAST, **OVERRIDES}.items()]
         node = MrfMapperNode(context=context, parameter_overrides=overrides)
         harness = Harness(context, node)
@@ -110,7 +99,7 @@ def fuzz(node: MrfMapperNode, harness: Harness, reference: ScanPipeline) -> None
     @settings(
         max_examples=STREAMS,
         deadline=None,
-        derandomize=SCALE == 1,
+        derandomize=DERANDOMIZE,
         phases=[Phase.explicit, Phase.generate],
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )
@@ -123,7 +112,7 @@ def fuzz(node: MrfMapperNode, harness: Harness, reference: ScanPipeline) -> None
 
     check()
     print(f"fuzzed the node with {runner.outcome}")
-    assert runner.outcome.messages >= MIN_MESSAGES * SCALE  # make fuzz: 10,000
+    assert runner.outcome.messages >= MIN_MESSAGES
 
     # A full turn of 100,000 beams and one with two ranges too many.
     increment = float(np.float32(2.0 * math.pi / 100_000))
@@ -133,7 +122,7 @@ def fuzz(node: MrfMapperNode, harness: Harness, reference: ScanPipeline) -> None
     )
     for scan in (turn, dataclasses.replace(turn, ranges=ranges)):
         stamp_ns = runner.grid_stamp()
-        runner.message("pose", pose_msg(fuzz_messages.Pose(0.0, 0.0), stamp_ns), valid=True)
+        runner.message("pose", pose_msg(fuzzing.Pose(0.0, 0.0), stamp_ns), valid=True)
         runner.message("scan", scan_msg(scan, stamp_ns), valid=scan is turn)
     assert fingerprint(node.mapper) == fingerprint(reference.mapper)
     assert node.pipeline.stats.scans_rejected["range_count_mismatch"] >= 1

@@ -6,15 +6,15 @@ crosses DDS between two processes.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from support.dds import dds_environment, next_domain_id
+
 TF_MESSAGE_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
-DOMAIN_ID = "96"
 
 PUBLISHER = """
 import rclpy
@@ -75,7 +75,7 @@ def test_the_venv_imports_tf2_msgs_with_the_jazzy_type_hash() -> None:
 @pytest.mark.dds
 def test_a_tf_message_crosses_dds_between_two_processes() -> None:
     """The subscriber also reads the type and hash the publisher announces in discovery."""
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dds_environment(next_domain_id())
     publisher = subprocess.Popen(
         [sys.executable, "-c", PUBLISHER], env=env, stderr=subprocess.PIPE, text=True
     )

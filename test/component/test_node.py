@@ -11,29 +11,11 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from dds_helpers import (
-    BYTES_PER_CELL,
-    MAP_QOS,
-    Inbox,
-    Launcher,
-    assert_maps_equal,
-    assert_nontrivial,
-    core_pipeline,
-    drive,
-    grid_array,
-    latched_maps,
-    node_launcher,
-    send,
-    settings,
-    snapshot,
-    stamp_of,
-)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -48,15 +30,22 @@ from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.map_io import occupancy_to_pixels, read_map, read_pgm
 from mrf_occupancy_ros.ingest.messages import POSE_TYPES
 from mrf_occupancy_ros.ros.health import WARN_THROTTLE
+from support.dds import (
+    BYTES_PER_CELL,
+    MAP_QOS,
+    Inbox,
+    Launcher,
+    assert_maps_equal,
+    core_pipeline,
+    grid_array,
+    latched_maps,
+    send,
+    settings,
+    stamp_of,
+)
+from support.drive import assert_nontrivial, drive, snapshot
 
 pytestmark = pytest.mark.dds
-
-
-@pytest.fixture
-def launch() -> Iterator[Launcher]:
-    """Start mapper nodes (``launch(**parameter_overrides)``) in a context of their own."""
-    with node_launcher() as start:
-        yield start
 
 
 def test_published_maps_equal_the_core_result(launch: Launcher) -> None:

@@ -6,38 +6,29 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import pytest
 from builtin_interfaces.msg import Time
-from dds_helpers import (
-    Launcher,
-    assert_maps_equal,
-    core_pipeline,
-    drive,
-    latched_maps,
-    node_launcher,
-    pose_msg,
-    send,
-    settings,
-    snapshot,
-    stamp_msg,
-    stamp_of,
-)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from mrf_occupancy_ros.core.scan import Pose2D
+from support.dds import (
+    Launcher,
+    assert_maps_equal,
+    core_pipeline,
+    latched_maps,
+    send,
+    settings,
+    stamp_of,
+)
+from support.drive import drive, snapshot
+from support.ros_messages import pose_msg, time_msg
 
 pytestmark = pytest.mark.dds
 
 Mutation = Callable[[Any], None]
-
-
-@pytest.fixture
-def launch() -> Iterator[Launcher]:
-    with node_launcher() as start:
-        yield start
 
 
 def assign(**fields: Any) -> Mutation:
@@ -186,7 +177,7 @@ def test_a_scan_that_would_grow_the_map_past_max_cells_is_rejected(launch: Launc
         node, harness, [pose_msg("geometry_msgs/msg/PoseStamped", far_stamp, Pose2D(250.0, 0.0, 0.0))], "pose"
     )
     far_scan = copy.deepcopy(scan_msgs[0])
-    far_scan.header.stamp = stamp_msg(far_stamp)
+    far_scan.header.stamp = time_msg(far_stamp)
     send(node, harness, [far_scan], "scan")
     assert node.pipeline.stats.scans_rejected == {"map_too_large": 1}
     assert snapshot(node.mapper) == before

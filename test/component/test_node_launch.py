@@ -1,6 +1,7 @@
-"""launch/mrf_mapper.launch.py without ``launch`` (not installable here): the file is run
-against minimal stand-ins of launch / launch_ros that record what it builds, with the
-package's data files installed by setup.py into a temporary prefix.
+"""launch/mrf_mapper.launch.py, installed by setup.py (data files only) into a temporary
+prefix: run against minimal stand-ins of launch / launch_ros that record what it builds (no
+ROS launch needed: launch_ros has no wheel), and, where launch and launch_ros are
+installed, loaded by launch itself (skipped here otherwise).
 """
 
 from __future__ import annotations
@@ -15,11 +16,13 @@ from typing import Any
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
-LAUNCH_FILE = REPO / "launch" / "mrf_mapper.launch.py"
+from support.paths import LAUNCH_FILE, REPO
 
-
+PACKAGE = "mrf_occupancy_ros"
 TOPICS = ("scan", "pose", "map", "map_raw", "map_metadata")
+ARGUMENTS = {"namespace", "params_file", "use_sim_time", *(f"{topic}_topic" for topic in TOPICS)}
+"""The launch arguments README.md documents: the node's namespace, params file, sim time and
+each topic's name (relative to the namespace)."""
 
 
 class Recorded:
@@ -93,12 +96,7 @@ def test_launch_starts_the_installed_node_with_the_installed_params_file(
     }
     (opaque,) = [entity for entity in entities if isinstance(entity, launch_stand_ins["OpaqueFunction"])]
 
-    assert set(arguments) == {
-        "namespace",
-        "params_file",
-        "use_sim_time",
-        *(f"{topic}_topic" for topic in TOPICS),
-    }
+    assert set(arguments) == ARGUMENTS
     assert all(kwargs.get("description") for kwargs in arguments.values())
     params_file = Path(arguments["params_file"]["default_value"])
     assert params_file == share / "config" / "mrf_mapper.yaml" and params_file.is_file()
@@ -123,3 +121,40 @@ def test_launch_starts_the_installed_node_with_the_installed_params_file(
     missing = tmp_path / "nowhere.yaml"
     with pytest.raises(RuntimeError, match=f"params_file '{missing}' does not exist"):
         opaque.kwargs["function"](Context({**given, "params_file": str(missing)}))
+
+
+def test_launch_loads_the_description_and_its_node_is_the_installed_mrf_mapper(
+    installed_prefix: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """The same file through launch's own loader, substitutions and launch_ros's Node."""
+    # launch.actions, not launch: this repository's launch/ folder imports as a namespace package.
+    pytest.importorskip("launch.actions", reason="launch is not installed (no wheel)")
+    pytest.importorskip("launch_ros.actions", reason="launch_ros is not installed (no wheel)")
+    from launch import LaunchContext
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.launch_description_sources import get_launch_description_from_python_launch_file
+    from launch.utilities import perform_substitutions
+    from launch_ros.actions import Node
+
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(installed_prefix))
+    share = installed_prefix / "share" / PACKAGE
+    description = get_launch_description_from_python_launch_file(str(share / "launch" / LAUNCH_FILE.name))
+    context = LaunchContext()
+    arguments = {e.name: e for e in description.entities if isinstance(e, DeclareLaunchArgument)}
+    assert set(arguments) == ARGUMENTS
+    defaults = {name: perform_substitutions(context, a.default_value) for name, a in arguments.items()}
+    assert defaults == {
+        "namespace": "",
+        "params_file": str(share / "config" / "mrf_mapper.yaml"),
+        "use_sim_time": "false",
+        **{f"{topic}_topic": topic for topic in TOPICS},
+    }
+    (opaque,) = [e for e in description.entities if isinstance(e, OpaqueFunction)]
+    context.launch_configurations.update({**defaults, "namespace": "robot1"})
+    (node,) = opaque.execute(context)
+    assert isinstance(node, Node)
+    assert (node.node_package, node.node_executable) == (PACKAGE, "mrf_mapper")
+    missing = tmp_path / "nowhere.yaml"
+    context.launch_configurations["params_file"] = str(missing)
+    with pytest.raises(RuntimeError, match=f"params_file '{missing}' does not exist"):
+        opaque.execute(context)

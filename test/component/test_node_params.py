@@ -5,7 +5,6 @@ live changes through the parameter service (kernel, output, offsets; bad values 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -14,18 +13,6 @@ import pytest
 import scipy.ndimage
 import scipy.signal
 import yaml
-from dds_helpers import (
-    FAST,
-    MAP_QOS,
-    Launcher,
-    core_pipeline,
-    drive,
-    grid_array,
-    node_launcher,
-    send,
-    settings,
-    snapshot,
-)
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import Log, ParameterType
 from rcl_interfaces.srv import SetParametersAtomically
@@ -38,8 +25,10 @@ from mrf_occupancy_ros.core.kernel import exact_kernel, mrf_kernel
 from mrf_occupancy_ros.core.scan import Pose2D
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.params import PARAMETERS, load_params_file
+from support.dds import FAST, MAP_QOS, Launcher, core_pipeline, grid_array, send, settings
+from support.drive import drive, snapshot
+from support.paths import CONFIG
 
-CONFIG = Path(__file__).resolve().parents[1] / "config"
 SHIPPED = [CONFIG / "mrf_mapper.yaml", CONFIG / "paper.yaml"]
 CUSTOM = {
     "map_frame": "world",
@@ -79,12 +68,6 @@ CUSTOM = {
     "on_bad_state": "start_fresh",
 }
 """A value other than the default for every parameter."""
-
-
-@pytest.fixture
-def launch() -> Iterator[Launcher]:
-    with node_launcher() as start:
-        yield start
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda path: path.name)

@@ -1,7 +1,8 @@
 """The node's state file over real DDS: a map continued after SIGTERM (or SIGKILL) and a
 restart is bit for bit the map of one uninterrupted run; unusable state files refuse to
 start with one line or, with start_fresh, are kept aside; saves and paths stay in their
-folders. The whole module uses one ROS_DOMAIN_ID: its tests run one after the other.
+folders. The whole module uses one ROS_DOMAIN_ID (in each pytest process): its tests run one
+after the other there.
 """
 
 from __future__ import annotations
@@ -15,20 +16,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from dds_helpers import (
-    FAST,
-    WAIT,
-    Harness,
-    core_pipeline,
-    dds_environment,
-    drive,
-    grid_array,
-    latched_maps,
-    ros_context,
-    send,
-    settings,
-    snapshot,
-)
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
@@ -36,7 +23,6 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
-from test_node_process import EXECUTABLE, diagnostics_value, mapper_process, params_file, wait_exit
 
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.core.mapper import OnlineMapper
@@ -45,13 +31,29 @@ from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.map_io import write_map
 from mrf_occupancy_ros.files.state import load_state, save_state
 from mrf_occupancy_ros.ros.node import MrfMapperNode
+from support.dds import (
+    FAST,
+    WAIT,
+    Harness,
+    core_pipeline,
+    dds_environment,
+    grid_array,
+    latched_maps,
+    next_domain_id,
+    ros_context,
+    send,
+    settings,
+)
+from support.drive import drive, layers_of
+from support.node_process import EXECUTABLE, diagnostics_value, mapper_process, params_file, wait_exit
+from support.paths import CORRIDOR
 
 pytestmark = pytest.mark.dds
 
-DOMAIN_ID = 64
-"""Of the node tests' 40-69, above those next_domain_id() hands out (40-62 in a full run),
-so a concurrent test session's nodes are never seen."""
-CORRIDOR = Path(__file__).resolve().parents[1] / "bags" / "corridor"
+DOMAIN_ID = next_domain_id()
+"""This module's own ROS_DOMAIN_ID (taken when it is imported; xdist runs a module's tests
+in any order, on either worker, each worker with its own ids), so no other test's nodes are
+ever seen."""
 POSE_BATCH = 50
 """Poses published before waiting for the node to count them (its reader keeps 100)."""
 SCAN_GAP = 0.03
@@ -67,11 +69,6 @@ def corridor() -> tuple[list[PoseStamped], list[LaserScan]]:
     poses = [deserialize_message(data, PoseStamped) for topic, _, data in recorded if topic == "/pose"]
     scans = [deserialize_message(data, LaserScan) for topic, _, data in recorded if topic == "/scan"]
     return poses, scans
-
-
-def layers_of(mapper: OnlineMapper) -> dict[str, Any]:
-    """Every layer's bytes and the grid's window (not the revision counter)."""
-    return {key: value for key, value in snapshot(mapper).items() if key != "revision"}
 
 
 def counted(inbox: Any, key: str) -> int:

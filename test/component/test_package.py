@@ -22,9 +22,10 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from support.dds import dds_environment, next_domain_id, ros_context
+from support.paths import REPO, TEST
+
 PACKAGE = "mrf_occupancy_ros"
-DOMAIN_ID = "97"
 ROSDEP_KEYS = {
     "ament_index_python": "ament_index_python",
     "builtin_interfaces": "builtin_interfaces",
@@ -65,7 +66,7 @@ def console_scripts() -> list[str]:
 def third_party_imports() -> dict[str, set[str]]:
     """Top-level modules imported anywhere in the package, launch files and tests that are
     neither the standard library nor ours, each with the folders that import it."""
-    local = {PACKAGE, "tools"} | {path.stem for path in (REPO / "test").glob("*.py")}
+    local = {PACKAGE, "tools", "support"} | {path.stem for path in TEST.rglob("*.py")}
     found: dict[str, set[str]] = {}
     for folder in (PACKAGE, "launch", "test"):
         for path in (REPO / folder).rglob("*.py"):
@@ -226,12 +227,12 @@ def test_installed_mapper_comes_up_and_stops_cleanly(install: Path) -> None:
     """Start <install>/lib/mrf_occupancy_ros/mrf_mapper with the installed params file and
     see its node appear on the ROS graph, then SIGTERM it: exit code 0."""
     import rclpy
-    from rclpy.context import Context
 
+    domain_id = next_domain_id()
     site = next((install / "lib").glob("python3*/site-packages"))
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dds_environment(domain_id)
     env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(install), env.get("AMENT_PREFIX_PATH", sys.prefix)])
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(install), sys.prefix])
     params = install / "share" / PACKAGE / "config" / "mrf_mapper.yaml"
     process = subprocess.Popen(
         [str(install / "lib" / PACKAGE / "mrf_mapper"), "--ros-args", "--params-file", str(params)],
@@ -240,30 +241,21 @@ def test_installed_mapper_comes_up_and_stops_cleanly(install: Path) -> None:
         stderr=subprocess.STDOUT,
         text=True,
     )
-    old_env = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ.update(ROS_DOMAIN_ID=DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    context = Context()
-    rclpy.init(context=context)
     try:
-        probe = rclpy.create_node("package_probe", context=context)
-        deadline = time.monotonic() + 60.0
-        services: dict[str, list[str]] = {}
-        while time.monotonic() < deadline and not (
-            "/mrf_mapper/save_map" in services and "mrf_mapper" in probe.get_node_names()
-        ):  # a service may be discovered before its node's name
-            assert process.poll() is None, process.communicate()[0]
-            time.sleep(0.2)
-            services = dict(probe.get_service_names_and_types())
-        assert "mrf_mapper" in probe.get_node_names()
-        assert services.get("/mrf_mapper/save_map") == ["std_srvs/srv/Trigger"]
-        probe.destroy_node()
+        with ros_context(domain_id) as context:
+            probe = rclpy.create_node("package_probe", context=context)
+            deadline = time.monotonic() + 60.0
+            services: dict[str, list[str]] = {}
+            while time.monotonic() < deadline and not (
+                "/mrf_mapper/save_map" in services and "mrf_mapper" in probe.get_node_names()
+            ):  # a service may be discovered before its node's name
+                assert process.poll() is None, process.communicate()[0]
+                time.sleep(0.2)
+                services = dict(probe.get_service_names_and_types())
+            assert "mrf_mapper" in probe.get_node_names()
+            assert services.get("/mrf_mapper/save_map") == ["std_srvs/srv/Trigger"]
+            probe.destroy_node()
     finally:
-        rclpy.shutdown(context=context)
-        for key, value in old_env.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
         process.send_signal(signal.SIGTERM)
         output = process.communicate(timeout=20)[0]
     assert process.returncode == 0, output

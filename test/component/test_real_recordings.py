@@ -12,16 +12,12 @@ import pytest
 from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.bags.replay import main as replay
 from mrf_occupancy_ros.datasets.carmen_import import main as import_carmen
+from support.paths import CONFIG, DATASETS, ROSBAGS, needs
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-OKAZAKI = SHARED / "rosbags" / "okazaki-urg-2018-may9-before1" / "before1.bag"
-GUARDIAN = SHARED / "rosbags" / "inesc-guardian-3" / "guardian_3.bag"
-INTEL = SHARED / "datasets" / "intel-lab" / "intel-corrected.log.gz"
-REAL_LIDAR = Path(__file__).resolve().parent.parent / "config" / "real_lidar.yaml"
-
-
-def needs(path: Path) -> pytest.MarkDecorator:
-    return pytest.mark.skipif(not path.exists(), reason=f"{path} is not here (third-party data)")
+OKAZAKI = ROSBAGS / "okazaki-urg-2018-may9-before1" / "before1.bag"
+GUARDIAN = ROSBAGS / "inesc-guardian-3" / "guardian_3.bag"
+INTEL = DATASETS / "intel-lab" / "intel-corrected.log.gz"
+REAL_LIDAR = CONFIG / "real_lidar.yaml"
 
 
 def replayed(tmp_path: Path, *args: str) -> dict:

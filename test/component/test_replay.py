@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from installed import installed_script
 from mcap.reader import make_reader
 
 from mrf_occupancy_ros.bags.mapping import map_bags
@@ -22,10 +21,9 @@ from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.files.map_io import read_pgm
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
+from support.installed import installed_script
+from support.paths import CORRIDOR, CORRIDOR_PARAMS
 
-ROOT = Path(__file__).resolve().parent.parent
-CORRIDOR = ROOT / "bags" / "corridor"
-CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
 REPLAY = installed_script("mrf_replay")
 
 

@@ -1,20 +1,17 @@
 """mrf_replay --live: the bag through the installed mrf_mapper node over DDS (loopback).
 
-Each test runs the installed mrf_replay as a subprocess on its own ROS_DOMAIN_ID (70-89,
-the replay tests' range) with discovery limited to localhost.
+Each test runs the installed mrf_replay as a subprocess on a ROS_DOMAIN_ID of its own
+(support.dds.next_domain_id) with discovery limited to localhost.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from installed import installed_script
 
 from mrf_occupancy_ros.bags.mapping import map_bags
 from mrf_occupancy_ros.bags.plan import plan_bag
@@ -24,23 +21,17 @@ from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.files.map_io import read_map
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import Shape, simulate
+from support.dds import dds_environment, next_domain_id
+from support.installed import installed_script
+from support.paths import BAGS, CORRIDOR, CORRIDOR_PARAMS
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parent.parent
-CORRIDOR_PARAMS = ROOT / "bags" / "corridor_params.yaml"
 REPLAY = installed_script("mrf_replay")
 
 
 def live(args: list[str], domain_id: int, **environment: str) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=sys.prefix,
-        PYTHONUNBUFFERED="1",
-        **environment,
-    )
+    env = {**dds_environment(domain_id), **environment}
     return subprocess.run(
         [str(REPLAY), *args, "--live", "--no-progress"], env=env, capture_output=True, text=True, timeout=180
     )
@@ -52,12 +43,13 @@ def last_grids(timeline: Path) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize(
-    ("pose_type", "ros1", "rate", "domain_id"),
-    [("pose", False, 4.0, 70), ("odom", False, 8.0, 71), ("odom", True, 8.0, 73)],
+    ("pose_type", "ros1", "rate"),
+    [("pose", False, 4.0), ("odom", False, 8.0), ("odom", True, 8.0)],
     ids=["PoseStamped", "Odometry", "ROS 1 bag"],
 )
-def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, ros1, rate, domain_id):
+def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, ros1, rate):
     """The ROS 1 bag's messages reach the node converted to ROS 2 CDR (Header.seq dropped)."""
+    domain_id = next_domain_id()
     bag = tmp_path / ("bag.bag" if ros1 else "bag")
     simulate("corridor", bag, seed=5, shape=Shape(pose_type=pose_type, ros1=ros1))
     offline, online = tmp_path / "offline", tmp_path / "live"
@@ -100,7 +92,8 @@ def test_a_bag_whose_poses_are_in_tf_maps_live_as_offline(tmp_path):
         == 0
     )
     run = live(
-        [str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(online), "--rate", "8"], 74
+        [str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(online), "--rate", "8"],
+        next_domain_id(),
     )
     assert run.returncode == 0, run.stderr + (online / "mrf_mapper.log").read_text()
     summary = json.loads((online / "summary.json").read_text())
@@ -127,12 +120,7 @@ def test_two_namespaced_robots_map_two_bags_on_one_domain(tmp_path):
     assert "sigma2: 0.5" in params.read_text() and "/**:" in params.read_text()
     simulate("corridor", tmp_path / "one", seed=8, shape=Shape(pose_type="pose"))
     simulate("corridor", tmp_path / "two", seed=9, shape=Shape(pose_type="tf"))
-    env = dict(
-        os.environ,
-        ROS_DOMAIN_ID="75",
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        AMENT_PREFIX_PATH=sys.prefix,
-    )
+    env = dds_environment(next_domain_id())
     runs = [
         subprocess.Popen(
             [
@@ -181,7 +169,7 @@ def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_pa
             "--rate",
             "2",
         ],
-        76,
+        next_domain_id(),
         NUMBA_CACHE_DIR=str(tmp_path / "empty_cache"),
     )
     assert run.returncode == 0, run.stderr
@@ -194,5 +182,5 @@ def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_pa
 
 
 def test_live_takes_one_bag(tmp_path):
-    run = live([str(ROOT / "bags" / "corridor"), str(ROOT / "bags" / "office"), "--out", str(tmp_path)], 72)
+    run = live([str(CORRIDOR), str(BAGS / "office"), "--out", str(tmp_path)], next_domain_id())
     assert run.returncode == 2 and run.stderr == "mrf_replay: --live replays one bag at a time\n"

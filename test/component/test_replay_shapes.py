@@ -19,9 +19,9 @@ from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.errors import ReplayError
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import Shape, simulate
+from support.paths import CORRIDOR_PARAMS
 
-ROOT = Path(__file__).resolve().parent.parent
-VALUES = load_params_file(ROOT / "bags" / "corridor_params.yaml")
+VALUES = load_params_file(CORRIDOR_PARAMS)
 MOUNT = (0.15, 0.05, 0.2)
 CONVERT = Path(sys.prefix) / "bin" / "rosbags-convert"
 LAYERS = ("raw", "filtered", "observed", "filtered_known", "raw_values", "filtered_values")
@@ -126,7 +126,7 @@ def test_clock_skew_is_measured_said_and_mapped_around(tmp_path, capsys, offset)
                 "--fixed-frame",
                 "map",
                 "--params",
-                str(ROOT / "bags" / "corridor_params.yaml"),
+                str(CORRIDOR_PARAMS),
                 "--out",
                 str(tmp_path / "out"),
                 "--no-progress",

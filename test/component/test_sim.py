@@ -19,8 +19,8 @@ from mrf_occupancy_ros.ingest.messages import header_stamp
 from mrf_occupancy_ros.sim.cli import SCENARIOS, main, simulate
 from mrf_occupancy_ros.sim.lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, measure, true_ranges
 from mrf_occupancy_ros.sim.worlds import corridor, minimum_clearance, office
+from support.paths import BAGS
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
 MAX_BUNDLED_BYTES = 2 * 1024 * 1024
 
 

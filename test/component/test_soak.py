@@ -19,17 +19,17 @@ from typing import Any
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
-from dds_helpers import Harness, quaternion, ros_context
-from geometry_msgs.msg import Point, Pose, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Header
-from test_node_process import mapper_process, params_file, wait_exit
 
 from mrf_occupancy_ros.core.config import MapperConfig
+from mrf_occupancy_ros.core.scan import LaserScan as CoreScan
 from mrf_occupancy_ros.files.state import load_state
 from mrf_occupancy_ros.sim.lidar import Lidar, measure
 from mrf_occupancy_ros.sim.worlds import office
+from support.dds import Harness, next_domain_id, ros_context
+from support.node_process import mapper_process, params_file, wait_exit
+from support.ros_messages import header, laser_scan, pose_stamped, quaternion, time_from_ns
 
 pytestmark = [pytest.mark.soak, pytest.mark.dds]
 
@@ -50,9 +50,6 @@ LIDAR = Lidar(
 WARM_UP = min(60.0, DURATION / 4.0)
 FIRST_WINDOW = min(60.0, DURATION / 3.0)
 SAMPLE_EVERY = max(5.0, DURATION / 20.0)
-DOMAIN_ID = 69
-"""Of the node tests' 40-69, above those next_domain_id() hands out (40-62 in a full run):
-the soak runs long, most likely beside another test session."""
 
 
 @pytest.fixture(autouse=True)
@@ -79,23 +76,14 @@ def tour() -> tuple[list[tuple[float, float, float]], list[np.ndarray]]:
 
 
 def messages(stamp_ns: int, pose: tuple[float, float, float], ranges: np.ndarray) -> tuple[Any, LaserScan]:
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    stamp = Time(sec=sec, nanosec=nanosec)
+    stamp = time_from_ns(stamp_ns)
     x, y, yaw = pose
-    pose_msg = PoseStamped(
-        header=Header(stamp=stamp, frame_id="map"),
-        pose=Pose(position=Point(x=x, y=y, z=0.0), orientation=quaternion(yaw)),
+    angle_max = LIDAR.angle_min + LIDAR.angle_increment * (LIDAR.count - 1)
+    scan = CoreScan(
+        ranges, LIDAR.angle_min, angle_max, LIDAR.angle_increment, LIDAR.range_min, LIDAR.range_max
     )
-    scan = LaserScan(
-        header=Header(stamp=stamp, frame_id="laser"),
-        angle_min=LIDAR.angle_min,
-        angle_max=LIDAR.angle_min + LIDAR.angle_increment * (LIDAR.count - 1),
-        angle_increment=LIDAR.angle_increment,
-        range_min=LIDAR.range_min,
-        range_max=LIDAR.range_max,
-    )
-    scan.ranges = ranges.tolist()
-    return pose_msg, scan
+    pose_msg = pose_stamped(header(stamp, "map"), x, y, orientation=quaternion(yaw))
+    return pose_msg, laser_scan(header(stamp, "laser"), scan)
 
 
 def test_memory_and_per_scan_time_stay_flat_under_a_40_hz_stream(
@@ -112,7 +100,7 @@ def test_memory_and_per_scan_time_stay_flat_under_a_40_hz_stream(
         state_path=str(state_path),
         autosave_period=30.0,
     )
-    domain_id = DOMAIN_ID
+    domain_id = next_domain_id()
     samples: list[dict[str, float]] = []
 
     def report(line: str) -> None:

@@ -5,7 +5,7 @@ cells. Floors below are the values measured when the parameters were chosen (REA
 "Real laser logs"), less 0.02; occupied cell counts may grow at most 5 % (crispness). The
 Intel log is also mapped with every 10th scan held out: the published (edge) map must beat
 the raw one on the held-out beams, as docs/real_data/heldout.md says it does.
-Skipped when ../shared/datasets is absent (a user's fresh clone).
+Skipped when ../shared/datasets is absent (a user's fresh clone, CI).
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 
 from mrf_occupancy_ros.files.params import load_params_file
+from support.paths import DATASETS, needs
 from tools.heldout_maps import log_source, scores, split_map, wins
-from tools.real_data import DEFAULT_DATASETS, DEFAULT_PARAMS, evaluate
+from tools.real_data import DEFAULT_PARAMS, evaluate
 
 # dataset: (endpoints on occupied raw, filtered), (occupied cells raw, filtered), (free share raw, filtered)
 MEASURED = {
@@ -29,10 +30,10 @@ HELD_OUT_INTEL = {"raw": (0.587, 0.0025, 0.0405), "edge": (0.591, 0.0024, 0.0371
 """Intel log, held-out beams (docs/real_data/heldout.md): hit rate, blocked rate, log-loss."""
 
 
-@pytest.mark.skipif(not DEFAULT_DATASETS.is_dir(), reason="../shared/datasets is not present")
+@needs(DATASETS)
 @pytest.mark.parametrize("name", sorted(MEASURED))
 def test_real_log_maps_are_consistent_with_their_scans(name: str, tmp_path: Path) -> None:
-    (log,) = (DEFAULT_DATASETS / name).glob("*.log.gz")
+    (log,) = (DATASETS / name).glob("*.log.gz")
     result, mapper = evaluate(log, load_params_file(DEFAULT_PARAMS), tmp_path)
     endpoints, occupied, free = MEASURED[name]
     assert result.scans == mapper.revision  # every scan integrated and changed the map
@@ -44,9 +45,9 @@ def test_real_log_maps_are_consistent_with_their_scans(name: str, tmp_path: Path
         assert got.free_share >= measured - 0.02
 
 
-@pytest.mark.skipif(not DEFAULT_DATASETS.is_dir(), reason="../shared/datasets is not present")
+@needs(DATASETS)
 def test_the_published_map_of_the_intel_log_beats_the_raw_one_on_held_out_beams(tmp_path: Path) -> None:
-    (log,) = (DEFAULT_DATASETS / "intel-lab").glob("*.log.gz")
+    (log,) = (DATASETS / "intel-lab").glob("*.log.gz")
     values = load_params_file(DEFAULT_PARAMS)
     assert values["filter_mode"] == "edge"
     results = scores(*split_map(log_source(log, tmp_path), values), modes=("edge",))

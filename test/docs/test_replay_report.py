@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
+from support.paths import DOCS
 from tools.replay_report import main
-
-DOCS = Path(__file__).resolve().parent.parent / "docs"
 
 
 def metric_rows(markdown: str) -> list[str]:

@@ -1,38 +1,26 @@
-"""Shared helpers for the node's DDS tests: domain ids, contexts, bounded spinning, message
-builders, a synthetic drive through a square room, and the mapper node under test with the
-core reference it is compared with.
+"""The node's DDS tests' harness: domain ids, contexts, bounded spinning, and the mapper
+node under test with the core reference it is compared with.
 
-Every process that talks DDS gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own
-ROS_DOMAIN_ID from 40-69 (the node tests' range), set before rclpy.init or before the
-subprocess starts. Every wait is bounded, so a failing test fails instead of hanging.
+Every process that talks DDS gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a
+ROS_DOMAIN_ID of its own from next_domain_id() (each xdist worker has its share of
+DOMAIN_POOL), set before rclpy.init or before the subprocess starts. Every wait is bounded,
+so a failing test fails instead of hanging.
 """
 
 from __future__ import annotations
 
-import array
-import math
 import os
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pytest
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import (
-    Point,
-    Pose,
-    PoseStamped,
-    PoseWithCovariance,
-    PoseWithCovarianceStamped,
-    Quaternion,
-)
-from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
+from nav_msgs.msg import MapMetaData, OccupancyGrid
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
@@ -42,20 +30,19 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Header
 
 from mrf_occupancy_ros.core.mapper import OnlineMapper
-from mrf_occupancy_ros.core.scan import LaserScan as CoreScan
-from mrf_occupancy_ros.core.scan import Pose2D
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.ingest.messages import stamp_seconds
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
-from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses, interpolate
+from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses
 from mrf_occupancy_ros.ros.node import MrfMapperNode
 from mrf_occupancy_ros.ros.ros_messages import POSE_MESSAGES
 
-NODE_DOMAIN_IDS = range(40, 70)
-_free_domain_ids = iter(NODE_DOMAIN_IDS)
+DOMAIN_POOL = (*range(1, 40), *range(77, 97), *range(98, 102), *range(40, 77), 97)
+"""Every ROS_DOMAIN_ID the tests use (Fast DDS takes 0-101 with the default ports; 0, the
+default domain, is left to whatever else runs here). The ids the test suite used to fix
+(40-76, 97) come last, so a concurrent run of an older checkout is least likely to be met."""
 WAIT = 15.0
 """Seconds any single wait may take before the test fails."""
 RESEND_AFTER = 1.0
@@ -65,16 +52,33 @@ MAP_QOS = QoSProfile(
     depth=1, reliability=QoSReliabilityPolicy.RELIABLE, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL
 )
 INPUT_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-ROOM_HALF_WIDTH = 2.0
-"""The synthetic room's walls are at x, y = +-2 m (map frame)."""
+
+
+def domain_ids(worker: str | None = None, workers: int | None = None) -> list[int]:
+    """The ROS_DOMAIN_IDs this pytest process may use: every ``workers``-th of DOMAIN_POOL,
+    from the worker's index on (gw0 the first, gw1 the second, ...; a run without xdist
+    has them all), so no two xdist workers ever share a domain."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0") if worker is None else worker
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) if workers is None else workers
+    index = int(worker.removeprefix("gw"))
+    if not 0 <= index < workers:
+        raise RuntimeError(f"xdist worker {worker} is not one of {workers}")
+    return list(DOMAIN_POOL[index::workers])
+
+
+_free_domain_ids: Iterator[int] | None = None
 
 
 def next_domain_id() -> int:
-    """A ROS_DOMAIN_ID no other node test in this pytest run has used."""
+    """A ROS_DOMAIN_ID that no other DDS test of this pytest run has used or will use (each
+    xdist worker hands out its own share of DOMAIN_POOL, from its first call on)."""
+    global _free_domain_ids
+    if _free_domain_ids is None:
+        _free_domain_ids = iter(domain_ids())
     try:
         return next(_free_domain_ids)
     except StopIteration:
-        raise RuntimeError("node tests ran out of ROS_DOMAIN_IDs 40-69") from None
+        raise RuntimeError("the DDS tests ran out of ROS_DOMAIN_IDs: DOMAIN_POOL is too small") from None
 
 
 def dds_environment(domain_id: int) -> dict[str, str]:
@@ -198,109 +202,6 @@ def grid_array(msg: Any) -> np.ndarray:
     return np.frombuffer(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
 
 
-def stamp_msg(seconds: float) -> Time:
-    whole = math.floor(seconds)
-    return Time(sec=whole, nanosec=round((seconds - whole) * 1e9))
-
-
-def quaternion(yaw: float) -> Quaternion:
-    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
-
-
-def pose_msg(pose_type: str, stamp: float, pose: Pose2D, frame: str = "map") -> Any:
-    """The base pose as a PoseStamped, PoseWithCovarianceStamped or Odometry message."""
-    header = Header(stamp=stamp_msg(stamp), frame_id=frame)
-    geometry = Pose(position=Point(x=pose.x, y=pose.y, z=0.0), orientation=quaternion(pose.yaw))
-    if pose_type == "geometry_msgs/msg/PoseStamped":
-        return PoseStamped(header=header, pose=geometry)
-    if pose_type == "geometry_msgs/msg/PoseWithCovarianceStamped":
-        return PoseWithCovarianceStamped(header=header, pose=PoseWithCovariance(pose=geometry))
-    if pose_type == "nav_msgs/msg/Odometry":
-        return Odometry(header=header, child_frame_id="base_link", pose=PoseWithCovariance(pose=geometry))
-    raise ValueError(f"unknown pose type {pose_type}")
-
-
-def room_ranges(laser: Pose2D, angles: np.ndarray) -> np.ndarray:
-    """Distances (m) from ``laser`` to the room's walls along map-frame beam ``angles``."""
-    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    position = np.array([laser.x, laser.y])
-    with np.errstate(divide="ignore"):
-        to_wall = (np.sign(directions) * ROOM_HALF_WIDTH - position) / directions
-    return np.min(np.where(directions != 0.0, to_wall, np.inf), axis=1)
-
-
-def scan_msg(stamp: float, scan: CoreScan, frame: str = "laser") -> LaserScan:
-    """A sensor_msgs/LaserScan holding exactly ``scan`` (whose floats are float32 values)."""
-    return laser_scan(Header(stamp=stamp_msg(stamp), frame_id=frame), scan)
-
-
-def laser_scan(header: Header, scan: CoreScan) -> LaserScan:
-    """A sensor_msgs/LaserScan with ``header`` holding exactly ``scan``'s fields."""
-    msg = LaserScan(
-        header=header,
-        angle_min=scan.angle_min,
-        angle_max=scan.angle_max,
-        angle_increment=scan.angle_increment,
-        range_min=scan.range_min,
-        range_max=scan.range_max,
-    )
-    msg.ranges = array.array("f", scan.ranges.astype(np.float32).tobytes())
-    return msg
-
-
-@dataclass(frozen=True)
-class Drive:
-    """A synthetic run around the room: base poses in the map frame and laser scans."""
-
-    pose_stamps: list[float]
-    poses: list[Pose2D]  # of the base
-    scan_stamps: list[float]
-    scans: list[CoreScan]
-    scan_base_poses: list[Pose2D]  # the base at each scan's stamp
-
-    def pose_msgs(self, pose_type: str = "geometry_msgs/msg/PoseStamped") -> list[Any]:
-        return [pose_msg(pose_type, t, p) for t, p in zip(self.pose_stamps, self.poses, strict=True)]
-
-    def scan_msgs(self) -> list[LaserScan]:
-        return [scan_msg(t, s) for t, s in zip(self.scan_stamps, self.scans, strict=True)]
-
-
-def drive(
-    count: int = 20,
-    laser_offset: Pose2D | None = None,
-    between_poses: bool = True,
-    start: float = 1000.0,
-    period: float = 0.1,
-    beams: int = 121,
-    seed: int = 7,
-) -> Drive:
-    """``count`` poses on a circle of 0.6 m radius; one scan per pose (at the pose's stamp)
-    or, with ``between_poses``, half way between consecutive poses (count - 1 scans)."""
-    rng = np.random.default_rng(seed)
-    laser_offset = laser_offset or Pose2D(0.0, 0.0, 0.0)
-    pose_stamps = [start + period * i for i in range(count)]
-    turn = [0.2 * i for i in range(count)]
-    poses = [Pose2D(0.6 * math.cos(a), 0.6 * math.sin(a), a + math.pi / 2.0) for a in turn]
-    if between_poses:
-        scan_stamps = [start + period * (i + 0.5) for i in range(count - 1)]
-        scan_base = [interpolate(poses[i], poses[i + 1], 0.5) for i in range(count - 1)]
-    else:
-        scan_stamps, scan_base = list(pose_stamps), list(poses)
-    angle_min = float(np.float32(-0.75 * math.pi))
-    increment = float(np.float32(1.5 * math.pi / (beams - 1)))
-    angle_max = float(np.float32(angle_min + increment * (beams - 1)))
-    scans = []
-    for base in scan_base:
-        laser = base.compose(laser_offset)
-        angles = laser.yaw + angle_min + increment * np.arange(beams)
-        ranges = room_ranges(laser, angles) + rng.normal(0.0, 0.01, beams)
-        ranges[rng.random(beams) < 0.05] = np.inf  # some beams without a return
-        scans.append(
-            CoreScan(ranges.astype(np.float32), angle_min, angle_max, increment, float(np.float32(0.05)), 8.0)
-        )
-    return Drive(pose_stamps, poses, scan_stamps, scans, scan_base)
-
-
 # -- the mapper node under test ------------------------------------------------------
 FAST = {"resolution": 0.1, "publish_period": 0.05, "diagnostics_period": 0.1}
 """Small maps, quick publications: the overrides every node of these tests starts with."""
@@ -401,13 +302,3 @@ def assert_maps_equal(maps: dict[str, Any], mapper: OnlineMapper, stamp: Any, fr
 def stamp_of(run: Any) -> Any:
     """The stamp of the run's last scan (= of the final map)."""
     return run.scan_msgs()[-1].header.stamp
-
-
-def snapshot(mapper: OnlineMapper) -> dict[str, Any]:
-    """Every layer's bytes, the grid's window and the revision: equal means bit-for-bit."""
-    layers = {name: layer.tobytes() for name, layer in mapper.grid.layers.items()}
-    return {**layers, "box": mapper.grid.box, "revision": mapper.revision}
-
-
-def assert_nontrivial(values: np.ndarray) -> None:
-    assert {-1, 0, 100} <= set(np.unique(values).tolist()), "the map should hold free, occupied and unknown"

@@ -21,11 +21,16 @@ Events of a stream:
 Stamps are chosen relative to the stream's clock when an event is sent, so the same
 strategies serve the core (clock = the grid) and the node (clock = wall time).
 Float32 message fields hold float32 values, as on the wire.
+
+How many examples: ``make test`` runs examples(quick, full)'s ``quick`` count, derandomised
+(the same every run); ``make fuzz`` sets MRF_FUZZ_SCALE=20 and runs 20 x ``full`` fresh
+random ones.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -38,13 +43,24 @@ from hypothesis import strategies as st
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.scan import LaserScan as Scan  # stamps are chosen when sent
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
+from support.messages import geometry_pose, header, stamp_ns
+
+FUZZ_SCALE = float(os.environ["MRF_FUZZ_SCALE"]) if os.environ.get("MRF_FUZZ_SCALE") else None
+"""MRF_FUZZ_SCALE (``make fuzz``: 20), or None in ``make test``."""
+DERANDOMIZE = FUZZ_SCALE is None
+"""make test's examples are the same every run; make fuzz's are fresh."""
+
+
+def examples(quick: int, full: int) -> int:
+    """``quick`` examples in make test, ``full`` x MRF_FUZZ_SCALE under make fuzz."""
+    return quick if FUZZ_SCALE is None else max(1, round(full * FUZZ_SCALE))
+
 
 GRID_NS = 50_000_000
 """Valid messages are stamped on a 50 ms grid; odd stamps are never on it."""
 BUFFER_SPAN = 30.0
 MAX_CELLS = 200_000
 BYTES_PER_CELL = 12
-INT32_MAX = 2**31 - 1
 SPECIALS = (math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-45, 1e-30, 1e9, 1e30, 3.4e38)
 
 
@@ -282,27 +298,15 @@ def events() -> st.SearchStrategy[Event]:
 
 
 # -- building messages ----------------------------------------------------------------
-def stamp_fields(stamp_ns: int) -> tuple[int, int]:
-    """(sec, nanosec) of a stamp, sec clamped to int32 (builtin_interfaces/Time)."""
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    return max(-(2**31), min(INT32_MAX, sec)), nanosec
-
-
-def namespace_scan(scan: Scan, stamp_ns: int) -> Any:
+def namespace_scan(scan: Scan, nanoseconds: int) -> Any:
     """A duck-typed LaserScan, as the rosbags reader gives (ranges: a float32 ndarray)."""
-    sec, nanosec = stamp_fields(stamp_ns)
-    header = SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id="laser")
-    return SimpleNamespace(header=header, **{k: v for k, v in vars(scan).items()})
+    return SimpleNamespace(header=header(stamp_ns(nanoseconds), "laser"), **vars(scan))
 
 
-def namespace_pose(pose: Pose, stamp_ns: int) -> Any:
-    sec, nanosec = stamp_fields(stamp_ns)
-    header = SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=pose.frame)
-    geometry = SimpleNamespace(
-        position=SimpleNamespace(x=pose.x, y=pose.y, z=pose.z),
-        orientation=SimpleNamespace(x=pose.qx, y=pose.qy, z=pose.qz, w=pose.qw),
-    )
-    return SimpleNamespace(header=header, pose=geometry)
+def namespace_pose(pose: Pose, nanoseconds: int) -> Any:
+    """A duck-typed PoseStamped of ``pose``'s fields."""
+    geometry = geometry_pose(pose.x, pose.y, pose.z, (pose.qx, pose.qy, pose.qz, pose.qw))
+    return SimpleNamespace(header=header(stamp_ns(nanoseconds), pose.frame), pose=geometry)
 
 
 # -- running a stream -----------------------------------------------------------------

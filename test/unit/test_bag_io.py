@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +15,8 @@ from mrf_occupancy_ros.bags.typestore import TYPESTORE, grid_values
 from mrf_occupancy_ros.bags.writer import BagWriter, mcap_file
 from mrf_occupancy_ros.errors import BagError
 from mrf_occupancy_ros.ingest.messages import header_stamp, pose_from_msg, scan_from_msg
+from support.paths import BAGS
 
-BAGS = Path(__file__).resolve().parent.parent / "bags"
 T0 = 1_700_000_000_123_456_789
 GRID = np.array([[0, 100, -1], [100, 0, 0]], dtype=np.int8)
 

@@ -11,8 +11,7 @@ import pytest
 
 from mrf_occupancy_ros.datasets.carmen import parse_log, read_lines
 from mrf_occupancy_ros.errors import CarmenError
-
-DATASETS = Path(__file__).resolve().parents[2] / "shared" / "datasets"
+from support.paths import DATASETS, needs
 
 
 def flaser(ranges: list[float], x: float, y: float, theta: float, stamp: float) -> str:
@@ -95,7 +94,7 @@ def test_gzip_and_plain_files_read_alike(tmp_path: Path) -> None:
     assert read_lines(tmp_path / "a.log") == read_lines(tmp_path / "a.log.gz")
 
 
-@pytest.mark.skipif(not DATASETS.is_dir(), reason="../shared/datasets is not present")
+@needs(DATASETS)
 @pytest.mark.parametrize(
     ("folder", "scans", "beams", "sentinel"),
     [

@@ -2,12 +2,10 @@
 cells as raycast.traverse / rasterize, and the same maps from the same scans."""
 
 import hashlib
-import math
 import os
 import subprocess
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,8 +17,9 @@ from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConf
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.raycast import traverse
-from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
 from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
+from support.paths import REPO, TEST
+from support.scans import hokuyo_like
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason="numba is not installed")
 
@@ -53,22 +52,6 @@ def test_scan_cells_visit_exactly_the_cells_traverse_visits(start, ends, seed):
     visited, hits = compiled_cells(start, ends, hit)
     assert visited == set(zip(rays.x.tolist(), rays.y.tolist(), strict=True))
     assert hits == {(rays.x[last], rays.y[last]) for last in rays.last[hit].tolist()}
-
-
-def hokuyo_like(seed: int, count: int, clear: bool) -> list[tuple[LaserScan, Pose2D]]:
-    """Wide scans from a random walk with short and long returns, NaN and no-return readings."""
-    rng = np.random.default_rng(seed)
-    position, scans = np.zeros(2), []
-    increment = math.radians(270.0) / 540
-    for _ in range(count):
-        position += rng.normal(0.0, 0.6, 2)
-        ranges = rng.uniform(0.3, 9.0, 541)
-        ranges[rng.random(541) < 0.03] = np.inf
-        ranges[rng.random(541) < 0.02] = np.nan
-        ranges[rng.random(541) < 0.02] = 40.0  # beyond range_max
-        scan = LaserScan(ranges.astype(np.float32), -2.356, -2.356 + 540 * increment, increment, 0.1, 12.0)
-        scans.append((scan, Pose2D(*position.tolist(), float(rng.uniform(-math.pi, math.pi)))))
-    return scans
 
 
 @pytest.mark.parametrize("clear", [False, True])
@@ -171,17 +154,20 @@ def test_the_kernels_also_run_as_plain_python():
     """NUMBA_DISABLE_JIT=1 (numba's debugging mode) runs the same kernels as Python: the
     intrinsics have plain-Python twins, and the maps are the compiled ones."""
     script = (
-        "import hashlib, sys; sys.path.insert(0, sys.argv[1]); import test_compiled as t\n"
+        "import hashlib, sys; sys.path[:0] = sys.argv[1:]; from support.scans import hokuyo_like\n"
         "from mrf_occupancy_ros.core.mapper import OnlineMapper\n"
-        "from mrf_occupancy_ros.core.config import MapperConfig\n"
-        "mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=t.FilterConfig(filter_mode='gated')))\n"
-        "for scan, pose in t.hokuyo_like(3, 3, True): mapper.insert_scan(scan, pose)\n"
+        "from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig\n"
+        "mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode='gated')))\n"
+        "for scan, pose in hokuyo_like(3, 3, True): mapper.insert_scan(scan, pose)\n"
         "print(hashlib.sha256(b''.join(a.tobytes() for a in mapper.grid.layers.values())).hexdigest())\n"
     )
     environment = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    here = str(Path(__file__).parent)
     plain = subprocess.run(
-        [sys.executable, "-c", script, here], env=environment, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", script, str(TEST), str(REPO)],
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert plain.returncode == 0, plain.stderr
     compiled_mapper = OnlineMapper(MapperConfig(resolution=0.1, filter=FilterConfig(filter_mode="gated")))

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_compiled import hokuyo_like
 
 from mrf_occupancy_ros.core import cell_update, compiled
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
@@ -15,6 +14,7 @@ from mrf_occupancy_ros.core.filter_modes import gate_thresholds, published_log_o
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.kernel import mrf_kernel
 from mrf_occupancy_ros.core.mapper import OnlineMapper
+from support.scans import hokuyo_like
 from tools.heldout_maps import wins
 
 GATE = gate_thresholds(0.65, log_odds(0.9))

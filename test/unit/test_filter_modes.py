@@ -7,8 +7,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_compiled import hokuyo_like
-from test_map_io import parse_png
 
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.conversions import log_odds, occupancy_values
@@ -20,6 +18,8 @@ from mrf_occupancy_ros.core.modes import Engine, FilterMode
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import World
 from mrf_occupancy_ros.files.figures import side_by_side
+from support.images import parse_png
+from support.scans import hokuyo_like
 from tools.filter_report import BEGIN, END, modes_figure, seed_markdown, targets, write_results
 from tools.filter_study import seed_runs, simulated_world
 from tools.filter_variants import GATED, HEADLINE, NO_LINE_TEST, PAPER

@@ -6,35 +6,17 @@ no cell; received = integrated + rejected + waiting; the map stays within max_ce
 12 bytes a cell. At the end of a stream the map is bit for bit the map of a pipeline fed
 only the stream's valid messages, and the published values (refreshed scan by scan) are the
 filter mode's map of the final layers. Each stream draws its filter mode, output mode and
-kernel radius (MAP_SETTINGS). Examples are derandomised (the same every run);
-MRF_FUZZ_SCALE=10 runs ten times as many, with fresh random ones.
+kernel radius (MAP_SETTINGS). ``make test`` runs 40 streams, derandomised (the same every
+run); ``make fuzz`` (MRF_FUZZ_SCALE=20) 20 x 180 fresh random ones, at least 10,000 messages.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
 import pytest
-from fuzz_messages import (
-    BUFFER_SPAN,
-    COUNT_MALFORMATIONS,
-    MAX_CELLS,
-    POSE_MALFORMATIONS,
-    SCAN_MALFORMATIONS,
-    Event,
-    Pose,
-    Scan,
-    StreamRunner,
-    check_invariants,
-    events,
-    fingerprint,
-    namespace_pose,
-    namespace_scan,
-    quaternion,
-)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -45,18 +27,37 @@ from mrf_occupancy_ros.errors import Reason
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.params import pipeline_from_params
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
+from support.fuzzing import (
+    BUFFER_SPAN,
+    COUNT_MALFORMATIONS,
+    DERANDOMIZE,
+    MAX_CELLS,
+    POSE_MALFORMATIONS,
+    SCAN_MALFORMATIONS,
+    Event,
+    Pose,
+    Scan,
+    StreamRunner,
+    check_invariants,
+    events,
+    examples,
+    fingerprint,
+    namespace_pose,
+    namespace_scan,
+    quaternion,
+)
 
-SCALE = float(os.environ.get("MRF_FUZZ_SCALE", "1"))
-STREAMS = round(180 * SCALE)  # about 11,000 messages; the count varies with test order
-MIN_MESSAGES = 10_000
-"""Messages the stream test must have sent (the issue asks for at least 10,000)."""
+STREAMS = examples(quick=40, full=180)  # 180 streams are about 11,000 messages
+MIN_MESSAGES = min(10_000, round(10_000 * STREAMS / 180))
+"""Messages the stream test must have sent: at least 10,000 (the issue's count) under
+make fuzz; make test's 40 streams as many a stream (2,222)."""
 T0_NS = 1_000_000_000_000
 MESSAGE_NS = 10_000_000
 """The core's clock moves 10 ms per message."""
 FUZZ = settings(
     max_examples=STREAMS,
     deadline=None,
-    derandomize=SCALE == 1,
+    derandomize=DERANDOMIZE,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 
@@ -129,7 +130,7 @@ def test_streams_of_valid_and_malformed_messages() -> None:
 
     check()
     print(f"fuzzed {totals}")
-    assert totals["messages"] >= MIN_MESSAGES * min(SCALE, 1.0), totals
+    assert totals["messages"] >= MIN_MESSAGES, totals
     assert totals["integrated"] >= 0.8 * totals["pairs"] > 0, "most valid scans must be integrated"
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,9 +12,9 @@ from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
 from mrf_occupancy_ros.evaluation.heldout import HeldOutScan, beam_agreement, held_out_beams
 from mrf_occupancy_ros.files.params import load_params_file
+from support.paths import BAGS
 
 RESOLUTION = 0.1
-ROOT = Path(__file__).resolve().parent.parent
 WALL_COLUMN = 20  # the wall's cells: x in [2.0, 2.1) m
 
 
@@ -93,8 +92,8 @@ def test_returns_at_range_max_and_beyond_max_range_are_not_asked():
 
 
 def test_a_replay_keeps_every_tenth_scan_out_of_the_map():
-    values = load_params_file(ROOT / "bags" / "office_params.yaml")
-    plan = plan_bag(ROOT / "bags" / "office")
+    values = load_params_file(BAGS / "office_params.yaml")
+    plan = plan_bag(BAGS / "office")
     whole = map_bags([plan], values)
     split = map_bags([plan], values, holdout_every=10)
     assert len(split.held_out) == 52 and not whole.held_out

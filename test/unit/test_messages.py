@@ -2,6 +2,7 @@
 
 import array
 import math
+from functools import partial
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,35 +18,12 @@ from mrf_occupancy_ros.ingest.messages import (
     stamp_seconds,
     yaw_from_quaternion,
 )
+from support.messages import header, pose_stamped, quaternion_of, scan_msg, stamp_ns
 
-
-def header(sec=12, nanosec=500_000_000, frame_id="map"):
-    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-
-def scan_msg(ranges, **fields):
-    values = {
-        "angle_min": -0.5,
-        "angle_max": 0.5,
-        "angle_increment": 0.5,
-        "range_min": 0.1,
-        "range_max": 10.0,
-    }
-    values.update(fields)
-    return SimpleNamespace(header=header(), ranges=ranges, intensities=[], **values)
-
-
-def quaternion_of(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the ZYX (yaw, pitch, roll) rotation."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    )
+STAMP = 12.5
+THREE_BEAMS = {"angle_min": -0.5, "angle_max": 0.5, "angle_increment": 0.5, "range_max": 10.0}
+three_beam_scan = partial(scan_msg, STAMP, **THREE_BEAMS, intensities=[])
+"""A 3-beam LaserScan of the given ranges stamped 12.5 s (``fields`` override the geometry)."""
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -1.2, math.pi / 2, 3.0, -3.0])
@@ -79,25 +57,25 @@ def test_bad_quaternions_are_rejected(q):
 
 def test_stamps():
     assert stamp_seconds(SimpleNamespace(sec=3, nanosec=250_000_000)) == 3.25
-    assert header_stamp(SimpleNamespace(header=header(0, 1))) == pytest.approx(1e-9)
-    assert header_stamp(SimpleNamespace(header=header(12, 500_000_000))) == 12.5
+    assert header_stamp(SimpleNamespace(header=header(stamp_ns(1), "map"))) == pytest.approx(1e-9)
+    assert header_stamp(SimpleNamespace(header=header(stamp_ns(12_500_000_000), "map"))) == 12.5
     with pytest.raises(Rejected) as rejected:
-        header_stamp(SimpleNamespace(header=header(0, 0)))
+        header_stamp(SimpleNamespace(header=header(stamp_ns(0), "map")))
     assert rejected.value.reason == Reason.ZERO_STAMP
 
 
 def test_frames():
-    check_frame(SimpleNamespace(header=header(frame_id="map")), "map")
-    check_frame(SimpleNamespace(header=header(frame_id="/map")), "map")
-    check_frame(SimpleNamespace(header=header(frame_id="map")), "/map")
+    check_frame(SimpleNamespace(header=header(STAMP, "map")), "map")
+    check_frame(SimpleNamespace(header=header(STAMP, "/map")), "map")
+    check_frame(SimpleNamespace(header=header(STAMP, "map")), "/map")
     for wrong in ("odom", "", "map2", "base_link"):
         with pytest.raises(Rejected) as rejected:
-            check_frame(SimpleNamespace(header=header(frame_id=wrong)), "map")
+            check_frame(SimpleNamespace(header=header(STAMP, wrong)), "map")
         assert rejected.value.reason == Reason.WRONG_FRAME
 
 
 def test_scan_from_msg_with_array_array_ranges():
-    msg = scan_msg(array.array("f", [1.0, math.nan, math.inf]), angle_min=-0.25, range_max=8.0)
+    msg = three_beam_scan(array.array("f", [1.0, math.nan, math.inf]), angle_min=-0.25, range_max=8.0)
     scan = scan_from_msg(msg)
     assert scan.ranges.dtype == np.float32
     np.testing.assert_array_equal(scan.ranges, np.array([1.0, np.nan, np.inf], np.float32))
@@ -108,7 +86,7 @@ def test_scan_from_msg_with_array_array_ranges():
 
 def test_scan_from_msg_with_numpy_ranges():
     for dtype in (np.float32, np.float64):
-        scan = scan_from_msg(scan_msg(np.array([1.5, 2.5, 3.5], dtype=dtype)))
+        scan = scan_from_msg(three_beam_scan(np.array([1.5, 2.5, 3.5], dtype=dtype)))
         assert scan.ranges.dtype == np.float32
         np.testing.assert_array_equal(scan.ranges, [1.5, 2.5, 3.5])
         validate_scan(scan)
@@ -116,25 +94,18 @@ def test_scan_from_msg_with_numpy_ranges():
 
 def test_scan_from_msg_with_no_ranges():
     for ranges in (array.array("f"), np.zeros(0, np.float32)):
-        scan = scan_from_msg(scan_msg(ranges))
+        scan = scan_from_msg(three_beam_scan(ranges))
         assert scan.ranges.dtype == np.float32 and scan.ranges.size == 0
-
-
-def pose_stamped(x, y, q, z=0.0):
-    pose = SimpleNamespace(
-        position=SimpleNamespace(x=x, y=y, z=z), orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3])
-    )
-    return SimpleNamespace(header=header(), pose=pose)
 
 
 def test_pose_from_each_message_type():
     q = quaternion_of(0.0, 0.0, 0.7)
-    stamped = pose_stamped(1.0, -2.0, q)
+    stamped = pose_stamped(STAMP, 1.0, -2.0, orientation=q)
     with_covariance = SimpleNamespace(
-        header=header(), pose=SimpleNamespace(pose=stamped.pose, covariance=[0.0] * 36)
+        header=header(STAMP, "map"), pose=SimpleNamespace(pose=stamped.pose, covariance=[0.0] * 36)
     )
     odometry = SimpleNamespace(
-        header=header(), child_frame_id="base_link", pose=with_covariance.pose, twist=None
+        header=header(STAMP, "map"), child_frame_id="base_link", pose=with_covariance.pose, twist=None
     )
     for msg in (stamped, with_covariance, odometry):
         pose = pose_from_msg(msg)
@@ -152,7 +123,7 @@ def test_pose_from_each_message_type():
 )
 def test_bad_poses_are_rejected(x, y, z, q):
     with pytest.raises(PoseRejected) as rejected:
-        pose_from_msg(pose_stamped(x, y, q, z))
+        pose_from_msg(pose_stamped(STAMP, x, y, z, q))
     assert rejected.value.reason == Reason.BAD_POSE
 
 

@@ -5,7 +5,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from namespace_messages import pose_msg, scan_msg
 
 from mrf_occupancy_ros.core.config import MapperConfig
 from mrf_occupancy_ros.core.mapper import OnlineMapper
@@ -13,6 +12,8 @@ from mrf_occupancy_ros.core.scan import LaserScan, Pose2D, validate_pose, valida
 from mrf_occupancy_ros.errors import PoseRejected, Reason, ScanRejected
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TopicPoses
+from support.drive import snapshot
+from support.messages import pose_msg, scan_msg
 
 RESOLUTION = 0.1
 
@@ -31,18 +32,6 @@ def make_pipeline(offset: Pose2D = NO_OFFSET, max_cells: int = 100_000_000, **sy
 def accounted(pipeline: ScanPipeline) -> int:
     stats = pipeline.stats
     return stats.scans_integrated + sum(stats.scans_rejected.values()) + pipeline.scans_waiting
-
-
-def snapshot(mapper: OnlineMapper):
-    layers = {name: layer.copy() for name, layer in mapper.grid.layers.items()}
-    return layers, mapper.shape, mapper.origin, mapper.revision
-
-
-def assert_unchanged(mapper: OnlineMapper, before) -> None:
-    layers, shape, origin, revision = before
-    assert (mapper.shape, mapper.origin, mapper.revision) == (shape, origin, revision)
-    for name, layer in layers.items():
-        assert mapper.grid[name].tobytes() == layer.tobytes(), name
 
 
 @pytest.fixture
@@ -93,7 +82,7 @@ def test_invalid_scans_are_rejected_and_change_no_cell(mapped, reason):
     mapped.add_scan_msg(bad_scan(reason), now=12.0)
     assert mapped.stats.scans_rejected == {reason: 1}
     assert mapped.stats.scans_received == accounted(mapped) == 6
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_scan_without_a_pose_is_rejected(mapped):
@@ -101,14 +90,14 @@ def test_scan_without_a_pose_is_rejected(mapped):
     before = snapshot(mapped.mapper)
     mapped.add_scan_msg(scan_msg(13.0), now=14.0)
     assert mapped.stats.scans_rejected == {"no_pose_within_tolerance": 1}
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_scan_older_than_the_pose_buffer_is_rejected(mapped):
     before = snapshot(mapped.mapper)
     mapped.add_scan_msg(scan_msg(3.0), now=12.0)
     assert mapped.stats.scans_rejected == {"scan_older_than_pose_buffer": 1}
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_waiting_scans_that_expire_or_overflow_are_rejected(mapped):
@@ -122,7 +111,7 @@ def test_waiting_scans_that_expire_or_overflow_are_rejected(mapped):
     assert mapped.scans_waiting == 0
     assert mapped.stats.scans_rejected == {"scan_queue_full": 2, "no_pose_within_tolerance": 5}
     assert mapped.stats.scans_received == accounted(mapped)
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_paused_pipeline_rejects_and_changes_no_cell(mapped):
@@ -130,7 +119,7 @@ def test_paused_pipeline_rejects_and_changes_no_cell(mapped):
     mapped.paused = True
     mapped.add_scan_msg(scan_msg(10.5), now=12.0)
     assert mapped.stats.scans_rejected == {"paused": 1}
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
     mapped.paused = False
     mapped.add_scan_msg(scan_msg(10.5), now=12.0)
     assert mapped.stats.scans_integrated == 6
@@ -141,7 +130,7 @@ def test_a_pose_beyond_the_coordinate_limit_rejects_its_scan(mapped):
     before = snapshot(mapped.mapper)
     mapped.add_scan_msg(scan_msg(13.0), now=13.0)
     assert mapped.stats.scans_rejected == {Reason.BAD_POSE: 1}
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_a_scan_that_would_make_the_map_too_large_is_rejected():
@@ -153,7 +142,7 @@ def test_a_scan_that_would_make_the_map_too_large_is_rejected():
     before = snapshot(pipeline.mapper)
     pipeline.add_scan_msg(scan_msg(1.06, ranges=[7.9] * 61), now=1.1)
     assert pipeline.stats.scans_rejected == {"map_too_large": 1}
-    assert_unchanged(pipeline.mapper, before)
+    assert snapshot(pipeline.mapper) == before
 
 
 @pytest.mark.parametrize(
@@ -169,7 +158,7 @@ def test_rejected_poses_are_counted_and_not_used(mapped, msg, reason):
     mapped.add_pose_msg(msg, now=13.0)
     assert mapped.stats.poses_rejected == {reason: 1} and mapped.stats.poses_received == 21
     assert mapped.source.buffer.newest == pytest.approx(11.9)
-    assert_unchanged(mapped.mapper, before)
+    assert snapshot(mapped.mapper) == before
 
 
 def test_received_equals_integrated_plus_rejected_plus_waiting_throughout():

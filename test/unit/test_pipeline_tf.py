@@ -8,7 +8,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from namespace_messages import scan_msg, stamp, tf_msg, transform
 
 from mrf_occupancy_ros.core.config import MapperConfig
 from mrf_occupancy_ros.core.mapper import OnlineMapper
@@ -16,6 +15,7 @@ from mrf_occupancy_ros.errors import Reason
 from mrf_occupancy_ros.ingest.frame_tree import FrameTree
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ingest.pose_sync import ScanSynchronizer, TfPoses
+from support.messages import scan_msg, stamp, tf_msg, transform
 
 RESOLUTION = 0.1
 
@@ -26,17 +26,14 @@ def tf_pipeline(max_scan_wait: float = 0.5) -> ScanPipeline:
     return ScanPipeline(mapper, ScanSynchronizer(source, max_scan_wait, max_waiting=5))
 
 
-def laser_scan(t: float, frame: str = "laser") -> SimpleNamespace:
-    msg = scan_msg(t, ranges=[1.0, 2.0, 3.0], angle_min=-0.5, angle_max=0.5, angle_increment=0.5)
-    msg.header.frame_id = frame
-    return msg
+THREE_BEAMS = {"ranges": [1.0, 2.0, 3.0], "angle_min": -0.5, "angle_max": 0.5, "angle_increment": 0.5}
 
 
 def test_a_scan_waits_for_the_transform_after_its_stamp_then_is_placed_by_the_chain():
     pipeline = tf_pipeline()
     pipeline.add_transforms_msg(tf_msg(transform(0.0, "base_link", "laser", x=0.5)), now=1.0, static=True)
     pipeline.add_transforms_msg(tf_msg(transform(1.0, "map", "base_link", x=1.0)), now=1.0, static=False)
-    pipeline.add_scan_msg(laser_scan(1.5), now=1.5)
+    pipeline.add_scan_msg(scan_msg(1.5, **THREE_BEAMS), now=1.5)
     assert pipeline.scans_waiting == 1 and pipeline.stats.scans_integrated == 0
     pipeline.add_transforms_msg(tf_msg(transform(2.0, "map", "base_link", x=2.0)), now=1.6, static=False)
     assert pipeline.scans_waiting == 0 and pipeline.stats.scans_integrated == 1
@@ -57,8 +54,8 @@ def test_scans_without_transforms_expire_with_their_own_reasons():
     pipeline = tf_pipeline()
     pipeline.add_transforms_msg(tf_msg(transform(1.0, "map", "base_link")), now=1.0, static=False)
     pipeline.add_transforms_msg(tf_msg(transform(0.0, "base_link", "laser")), now=1.0, static=True)
-    pipeline.add_scan_msg(laser_scan(1.3), now=1.3)  # base_link never moves on
-    pipeline.add_scan_msg(laser_scan(1.3, frame="rear_laser"), now=1.3)  # not in the tree at all
+    pipeline.add_scan_msg(scan_msg(1.3, **THREE_BEAMS), now=1.3)  # base_link never moves on
+    pipeline.add_scan_msg(scan_msg(1.3, frame="rear_laser", **THREE_BEAMS), now=1.3)  # not in the tree at all
     pipeline.poll(now=1.9)
     assert dict(pipeline.stats.scans_rejected) == {Reason.NO_TRANSFORM: 1, Reason.NOT_CONNECTED: 1}
     assert pipeline.mapper.shape == (0, 0)

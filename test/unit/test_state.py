@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dds_helpers import drive, snapshot
 
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
 from mrf_occupancy_ros.core.filtering import filter_map
@@ -29,6 +28,7 @@ from mrf_occupancy_ros.core.sensor_model import SensorModel
 from mrf_occupancy_ros.errors import StateError
 from mrf_occupancy_ros.files.map_io import write_map
 from mrf_occupancy_ros.files.state import FORMAT_VERSION, MAGIC, PREFIX, load_state, save_state
+from support.drive import drive, layers_of
 
 CONFIG = MapperConfig(resolution=0.1)
 CONFIGS = {
@@ -56,11 +56,6 @@ def mapped(config: MapperConfig, pairs: list[tuple[object, Pose2D]]) -> OnlineMa
     for scan, pose in pairs:
         mapper.insert_scan(scan, pose)
     return mapper
-
-
-def layers_of(mapper: OnlineMapper) -> dict[str, object]:
-    """Every layer's bytes and the grid's window (not the revision counter)."""
-    return {key: value for key, value in snapshot(mapper).items() if key != "revision"}
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "mrf_occupancy_ros"
+from support.paths import PACKAGE
+
 BASE = {"errors"}
 ALLOWED = {
     "errors": set(),
