@@ -26,6 +26,28 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(REPO), str(TEST), *inherited]))
 
 
+LONGEST_FIRST = (
+    "component/test_replay_live.py",
+    "component/test_real_recordings.py",
+    "component/test_node_state.py",
+    "docs/test_real_data.py",
+    "unit/test_fuzz_core.py",
+    "component/test_node_process.py",
+    "unit/test_state.py",
+    "component/test_replay.py",
+)
+"""The modules of the longest tests (5-20 s each: processes on DDS, real logs, fuzzing),
+run first. pytest.ini's ``--dist loadgroup`` hands the tests out one at a time (a module
+marked xdist_group as one unit, first: test_package's colcon build, test_cluster's
+cluster), so the long ones spread over both workers and short ones fill them to the end."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """LONGEST_FIRST's modules first, in that order; the rest as collected."""
+    rank = {str(TEST / module): k for k, module in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(str(item.path), len(rank)))
+
+
 @pytest.fixture
 def domain_id() -> int:
     """A ROS_DOMAIN_ID of this test's own (this xdist worker's share of DOMAIN_POOL)."""

@@ -28,6 +28,9 @@ from support.paths import CORRIDOR, CORRIDOR_PARAMS
 LAYERS = ("raw", "filtered", "observed", "filtered_known", "raw_values", "filtered_values")
 LOOPBACK = "tcp://127.0.0.1:"
 
+pytestmark = pytest.mark.xdist_group("local_cluster")
+"""One xdist worker runs this module: one LocalCluster (and one pair of bags) for all of it."""
+
 
 @pytest.fixture(scope="module")
 def cluster():

@@ -32,26 +32,25 @@ from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from mrf_occupancy_ros.ros.node import MrfMapperNode
 from support import fuzzing
 from support.dds import FAST, Harness, next_domain_id, ros_context, send
+from support.examples import DERANDOMIZE, examples
 from support.fuzzing import (
     BUFFER_SPAN,
-    DERANDOMIZE,
     MAX_CELLS,
     Event,
     Scan,
     StreamRunner,
     check_invariants,
     events,
-    examples,
     fingerprint,
 )
 from support.ros_messages import header, laser_scan, pose_stamped, time_from_ns
 
 pytestmark = pytest.mark.dds
 
-STREAMS = examples(quick=7, full=14)
+STREAMS = examples(quick=5, full=14)
 MIN_MESSAGES = round(500 * STREAMS / 14)
 """Messages the streams must send the node, 500 every 14 streams: make fuzz (280 streams)
-10,000, make test (7) 250."""
+10,000, make test (5) 179."""
 OVERRIDES = {"max_cells": MAX_CELLS, "pose_buffer_span": BUFFER_SPAN, "max_scan_wait": 0.1}
 EXPIRY = 0.15
 """Seconds an Advance event spins the node: longer than max_scan_wait, so waiting scans expire."""

@@ -6,6 +6,7 @@ installed, loaded by launch itself (skipped here otherwise).
 
 from __future__ import annotations
 
+import importlib
 import subprocess
 import sys
 import types
@@ -45,10 +46,10 @@ class Context:
     launch_configurations: dict[str, str]
 
 
-@pytest.fixture
-def installed_prefix(tmp_path: Path) -> Path:
-    """share/ of the package as setup.py installs it (data files only)."""
-    prefix = tmp_path / "install"
+@pytest.fixture(scope="module")
+def installed_prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """share/ of the package as setup.py installs it (data files only; read only)."""
+    prefix = tmp_path_factory.mktemp("launch") / "install"
     subprocess.run(
         [sys.executable, "setup.py", "-q", "install_data", "--install-dir", str(prefix)],
         cwd=REPO,
@@ -123,13 +124,25 @@ def test_launch_starts_the_installed_node_with_the_installed_params_file(
         opaque.kwargs["function"](Context({**given, "params_file": str(missing)}))
 
 
+def ros_launch_installed() -> bool:
+    """launch and launch_ros are importable (launch.actions, not launch: this repository's
+    launch/ folder imports as a namespace package)."""
+    try:
+        importlib.import_module("launch.actions")
+        importlib.import_module("launch_ros.actions")
+    except ImportError:
+        for name in ("launch", "launch_ros"):  # a namespace package (a folder) found instead
+            if getattr(sys.modules.get(name), "__file__", "") is None:
+                del sys.modules[name]
+        return False
+    return True
+
+
+@pytest.mark.skipif(not ros_launch_installed(), reason="launch and launch_ros are not installed (no wheel)")
 def test_launch_loads_the_description_and_its_node_is_the_installed_mrf_mapper(
     installed_prefix: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     """The same file through launch's own loader, substitutions and launch_ros's Node."""
-    # launch.actions, not launch: this repository's launch/ folder imports as a namespace package.
-    pytest.importorskip("launch.actions", reason="launch is not installed (no wheel)")
-    pytest.importorskip("launch_ros.actions", reason="launch_ros is not installed (no wheel)")
     from launch import LaunchContext
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
     from launch.launch_description_sources import get_launch_description_from_python_launch_file

@@ -10,8 +10,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import scipy.ndimage
-import scipy.signal
 import yaml
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import Log, ParameterType
@@ -209,6 +207,9 @@ def wait_for_new_map(harness: Any, inbox: Any) -> np.ndarray:
 
 def batch_filtered(raw: np.ndarray, observed: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     """OccupancyGrid values of the whole raw map correlated with ``kernel`` in one batch."""
+    import scipy.ndimage  # here, not at collection: scipy.signal takes a second to import
+    import scipy.signal
+
     if kernel.size <= 49:
         filtered = scipy.ndimage.correlate(raw, kernel, mode="constant")
     else:
@@ -254,6 +255,8 @@ def test_live_kernel_change_refilters_the_raw_map(launch: Launcher) -> None:
     later = drive(count=6, start=1010.0)
     send(node, harness, later.pose_msgs(), "pose")
     send(node, harness, later.scan_msgs(), "scan")
+    import scipy.signal
+
     batch = scipy.signal.fftconvolve(node.mapper.raw.astype(np.float64), node.mapper.kernel, mode="same")
     np.testing.assert_allclose(node.mapper.filtered, batch, rtol=0, atol=1e-4)
     assert not node.internal_errors

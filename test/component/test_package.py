@@ -25,6 +25,9 @@ import pytest
 from support.dds import dds_environment, next_domain_id, ros_context
 from support.paths import REPO, TEST
 
+pytestmark = pytest.mark.xdist_group("colcon_workspace")
+"""One xdist worker runs this module: the workspace fixture (a 20 s colcon build) once."""
+
 PACKAGE = "mrf_occupancy_ros"
 ROSDEP_KEYS = {
     "ament_index_python": "ament_index_python",

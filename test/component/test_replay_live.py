@@ -7,7 +7,10 @@ Each test runs the installed mrf_replay as a subprocess on a ROS_DOMAIN_ID of it
 from __future__ import annotations
 
 import json
+import os
+import shlex
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +31,7 @@ from support.paths import BAGS, CORRIDOR, CORRIDOR_PARAMS
 pytestmark = pytest.mark.dds
 
 REPLAY = installed_script("mrf_replay")
+MAPPER = installed_script("mrf_mapper")
 
 
 def live(args: list[str], domain_id: int, **environment: str) -> subprocess.CompletedProcess[str]:
@@ -157,8 +161,17 @@ def test_two_namespaced_robots_map_two_bags_on_one_domain(tmp_path):
 
 def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_path):
     """As after a fresh install: numba compiles for many seconds in the background while
-    the numpy engine maps every scan (its maps are the compiled engine's, bit for bit)."""
+    the numpy engine maps every scan (its maps are the compiled engine's, bit for bit).
+    Only the node's cache is empty: mrf_replay starts the mrf_mapper it finds first under
+    AMENT_PREFIX_PATH, here one that sets NUMBA_CACHE_DIR and runs the installed one."""
     simulate("corridor", tmp_path / "bag", seed=6)
+    node = tmp_path / "prefix" / "lib" / "mrf_occupancy_ros" / "mrf_mapper"
+    node.parent.mkdir(parents=True)
+    empty_cache = tmp_path / "empty_cache"
+    node.write_text(
+        f'#!/bin/sh\nNUMBA_CACHE_DIR={shlex.quote(str(empty_cache))} exec {shlex.quote(str(MAPPER))} "$@"\n'
+    )
+    node.chmod(0o755)
     run = live(
         [
             str(tmp_path / "bag"),
@@ -170,10 +183,11 @@ def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_pa
             "2",
         ],
         next_domain_id(),
-        NUMBA_CACHE_DIR=str(tmp_path / "empty_cache"),
+        AMENT_PREFIX_PATH=os.pathsep.join([str(tmp_path / "prefix"), sys.prefix]),
     )
     assert run.returncode == 0, run.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["live"]["node"] == str(node) and any(empty_cache.rglob("*.nbi"))  # it compiled there
     assert (
         summary["scans_read"] == summary["live"]["node_scans_received"] == summary["scans_integrated"] == 96
     )

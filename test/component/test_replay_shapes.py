@@ -101,8 +101,14 @@ def test_a_pose_topic_takes_its_laser_mount_from_tf(tmp_path):
     assert agreement(from_odometry, mapped(bag, fixed_frame="odom")) > 0.99
 
 
+@pytest.fixture(scope="module")
+def on_time(tmp_path_factory: pytest.TempPathFactory) -> OnlineMapper:
+    """The map of the run the skewed bags below record with their clock off (read only)."""
+    return mapped(sim(tmp_path_factory.mktemp("on_time") / "on_time", pose_type="tf"))
+
+
 @pytest.mark.parametrize("offset", [22.3, 86_400.0], ids=["seconds", "a day"])
-def test_clock_skew_is_measured_said_and_mapped_around(tmp_path, capsys, offset):
+def test_clock_skew_is_measured_said_and_mapped_around(tmp_path, capsys, offset, on_time):
     bag = sim(tmp_path / "skew", pose_type="tf", clock_offset=offset)
     plan = plan_bag(bag)
     assert plan.fixed_frame == "odom" and plan.clock_offset_ns == round(offset * 1e9)
@@ -111,14 +117,14 @@ def test_clock_skew_is_measured_said_and_mapped_around(tmp_path, capsys, offset)
         f"map -> odom is stamped {offset:.2f} s behind the scans (another clock): "
         "not mapping in map (--fixed-frame map shifts it onto the scans' clock)"
     )
-    assert mapped(bag).shape != (0, 0)
+    in_odom = mapped(bag)
+    assert in_odom.shape != (0, 0)
     shifted = plan_bag(bag, PlanOptions(fixed_frame="map"))
     assert shifted.clock_shifts_ns == {"odom": round(offset * 1e9)}
     behind = f"map -> odom is stamped {offset:.2f} s behind the scans (another clock)"
     assert shifted.notes == (f"{behind}: shifted onto the scans' clock",)
-    on_time = mapped(sim(tmp_path / "on_time", pose_type="tf"))
     assert agreement(map_bags([shifted], VALUES).mapper, on_time) > 0.999
-    assert agreement(mapped(bag), on_time) < 0.9  # odom drifts
+    assert agreement(in_odom, on_time) < 0.9  # odom drifts
     assert (
         main(
             [

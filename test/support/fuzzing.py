@@ -22,15 +22,12 @@ Stamps are chosen relative to the stream's clock when an event is sent, so the s
 strategies serve the core (clock = the grid) and the node (clock = wall time).
 Float32 message fields hold float32 values, as on the wire.
 
-How many examples: ``make test`` runs examples(quick, full)'s ``quick`` count, derandomised
-(the same every run); ``make fuzz`` sets MRF_FUZZ_SCALE=20 and runs 20 x ``full`` fresh
-random ones.
+How many streams: support.examples (make test: a few, derandomised; make fuzz: many, fresh).
 """
 
 from __future__ import annotations
 
 import math
-import os
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -44,17 +41,6 @@ from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.scan import LaserScan as Scan  # stamps are chosen when sent
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
 from support.messages import geometry_pose, header, stamp_ns
-
-FUZZ_SCALE = float(os.environ["MRF_FUZZ_SCALE"]) if os.environ.get("MRF_FUZZ_SCALE") else None
-"""MRF_FUZZ_SCALE (``make fuzz``: 20), or None in ``make test``."""
-DERANDOMIZE = FUZZ_SCALE is None
-"""make test's examples are the same every run; make fuzz's are fresh."""
-
-
-def examples(quick: int, full: int) -> int:
-    """``quick`` examples in make test, ``full`` x MRF_FUZZ_SCALE under make fuzz."""
-    return quick if FUZZ_SCALE is None else max(1, round(full * FUZZ_SCALE))
-
 
 GRID_NS = 50_000_000
 """Valid messages are stamped on a 50 ms grid; odd stamps are never on it."""

@@ -18,6 +18,7 @@ from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.raycast import traverse
 from mrf_occupancy_ros.core.sensor_model import SensorModel, beam_ends, rasterize, scan_cells
+from support.examples import examples
 from support.paths import REPO, TEST
 from support.scans import hokuyo_like
 
@@ -41,7 +42,7 @@ def compiled_cells(start: np.ndarray, ends: np.ndarray, hit: np.ndarray) -> tupl
     return set(xy), {c for c, o in zip(xy, occupied.tolist(), strict=True) if o}
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=examples(quick=100, full=400), deadline=None)
 @given(point, st.lists(point, min_size=1, max_size=30), st.integers(0, 2**30))
 @example((0.5, 0.5), [(3.5, 3.5), (-2.5, 1.5), (0.5, -3.5)], 1)  # through corners, along a line
 @example((0.0, 0.0), [(-1e-307, 50.0), (-5e-324, 1.0)], 3)  # nearly vertical from a boundary
@@ -126,7 +127,7 @@ def test_without_the_filter_only_the_raw_map_is_kept():
     assert raw_only.radius == 2 and not raw_only.filtered.any()
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(quick=50, full=200), deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 2), st.integers(0, 240), st.integers(0, 70)), max_size=12))
 @example([(0, 0, 63), (1, 127, 0), (2, 200, 40)])  # a whole word, a run ending at a word's last bit
 @example([(2, 240, 70), (0, 64, 63), (1, 128, 63)])  # up to bit 310; runs joined across words

@@ -1,12 +1,12 @@
 """Fuzzing the scan path without DDS: ScanPipeline + OnlineMapper under hypothesis streams
-of valid messages mixed with messages malformed in every field (fuzz_messages).
+of valid messages mixed with messages malformed in every field (support.fuzzing).
 
 Invariants, after every message: nothing raises; a message that integrates no scan changes
 no cell; received = integrated + rejected + waiting; the map stays within max_cells and
 12 bytes a cell. At the end of a stream the map is bit for bit the map of a pipeline fed
 only the stream's valid messages, and the published values (refreshed scan by scan) are the
 filter mode's map of the final layers. Each stream draws its filter mode, output mode and
-kernel radius (MAP_SETTINGS). ``make test`` runs 40 streams, derandomised (the same every
+kernel radius (MAP_SETTINGS). ``make test`` runs 15 streams, derandomised (the same every
 run); ``make fuzz`` (MRF_FUZZ_SCALE=20) 20 x 180 fresh random ones, at least 10,000 messages.
 """
 
@@ -27,10 +27,10 @@ from mrf_occupancy_ros.errors import Reason
 from mrf_occupancy_ros.files import params
 from mrf_occupancy_ros.files.params import pipeline_from_params
 from mrf_occupancy_ros.ingest.pipeline import ScanPipeline
+from support.examples import DERANDOMIZE, examples
 from support.fuzzing import (
     BUFFER_SPAN,
     COUNT_MALFORMATIONS,
-    DERANDOMIZE,
     MAX_CELLS,
     POSE_MALFORMATIONS,
     SCAN_MALFORMATIONS,
@@ -40,17 +40,16 @@ from support.fuzzing import (
     StreamRunner,
     check_invariants,
     events,
-    examples,
     fingerprint,
     namespace_pose,
     namespace_scan,
     quaternion,
 )
 
-STREAMS = examples(quick=40, full=180)  # 180 streams are about 11,000 messages
+STREAMS = examples(quick=15, full=180)  # 180 streams are about 11,000 messages
 MIN_MESSAGES = min(10_000, round(10_000 * STREAMS / 180))
 """Messages the stream test must have sent: at least 10,000 (the issue's count) under
-make fuzz; make test's 40 streams as many a stream (2,222)."""
+make fuzz; make test's 15 streams as many a stream (833)."""
 T0_NS = 1_000_000_000_000
 MESSAGE_NS = 10_000_000
 """The core's clock moves 10 ms per message."""

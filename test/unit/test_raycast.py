@@ -10,6 +10,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mrf_occupancy_ros.core.raycast import ray_lengths, traverse
+from support.examples import examples
 
 Point = tuple[float, float]
 
@@ -98,7 +99,7 @@ def check_traversal(start: Point, end: Point) -> list[tuple[int, int]]:
     return cells
 
 
-@settings(max_examples=1000, deadline=None)
+@settings(max_examples=examples(quick=150, full=1000), deadline=None)
 @given(any_point, any_point)
 @example((0.5, 0.5), (0.5, 0.5))
 @example((-3.25, -7.75), (-3.25, 9.5))
@@ -107,7 +108,7 @@ def test_traversal_is_exact(start, end):
     check_traversal(start, end)
 
 
-@settings(max_examples=600, deadline=None)
+@settings(max_examples=examples(quick=100, full=600), deadline=None)
 @given(any_point, any_point)
 def test_traversal_equals_the_exact_reference_away_from_ties(start, end):
     cells = cells_of(start, end)
@@ -117,7 +118,7 @@ def test_traversal_equals_the_exact_reference_away_from_ties(start, end):
     assert cells == expected
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(quick=50, full=300), deadline=None)
 @given(dyadic_point, dyadic_point)
 @example((-3.5, -0.5), (9.0, 3.0))
 @example((-11.5, 3.5), (1.0, 7.0))
@@ -128,7 +129,7 @@ def test_exact_corner_takes_the_x_step_first(start, end):
     assert cells_of(start, end) == reference_walk(start, end)[0]
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(quick=50, full=200), deadline=None)
 @given(dyadic, dyadic, st.integers(-40, 40), st.booleans())
 def test_axis_aligned_rays_stay_in_one_row_or_column(fixed, begin, length, along_x):
     start = (begin, fixed) if along_x else (fixed, begin)
@@ -164,7 +165,7 @@ def test_known_rays():
     assert cells_of((-1.0, -1.0), (-1.0, -1.0)) == [(-1, -1)]
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(quick=30, full=100), deadline=None)
 @given(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6), point)
 def test_short_rays_far_from_the_origin(x, y, offset):
     start = (x, y)
@@ -172,7 +173,7 @@ def test_short_rays_far_from_the_origin(x, y, offset):
     check_traversal(start, end)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(quick=30, full=100), deadline=None)
 @given(any_point, st.lists(any_point, min_size=0, max_size=25))
 def test_many_rays_at_once_equal_one_at_a_time(start, ends):
     rays = traverse(np.array(start), np.array(ends, dtype=np.float64).reshape(-1, 2))
