@@ -31,7 +31,10 @@ pytestmark = pytest.mark.xdist_group("colcon_workspace")
 PACKAGE = "mrf_occupancy_ros"
 ROSDEP_KEYS = {
     "ament_index_python": "ament_index_python",
+    "apsw": "python3-rosbags-pip",  # rosbags' sqlite3 engine, installed with rosbags (bags/reader's errors)
+    "backports": "python3-rosbags-pip",  # backports.zstd: rosbags' zstd before Python 3.14, likewise
     "builtin_interfaces": "builtin_interfaces",
+    "compression": "python3-rosbags-pip",  # compression.zstd: the standard library's from Python 3.14
     "dask": None,  # no rosdep key in ros/rosdistro (nor a -pip one): named in a package.xml comment
     "diagnostic_msgs": "diagnostic_msgs",
     "distributed": None,  # likewise (Dask distributed)
