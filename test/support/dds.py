@@ -3,17 +3,21 @@ node under test with the core reference it is compared with.
 
 Every process that talks DDS gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a
 ROS_DOMAIN_ID of its own from next_domain_id() (each xdist worker has its share of
-DOMAIN_POOL), set before rclpy.init or before the subprocess starts. Every wait is bounded,
+DOMAIN_POOL, and every id taken is locked machine-wide), set before rclpy.init or before
+the subprocess starts. Every wait is bounded,
 so a failing test fails instead of hanging.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,9 +59,9 @@ INPUT_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 
 
 def domain_ids(worker: str | None = None, workers: int | None = None) -> list[int]:
-    """The ROS_DOMAIN_IDs this pytest process may use: every ``workers``-th of DOMAIN_POOL,
-    from the worker's index on (gw0 the first, gw1 the second, ...; a run without xdist
-    has them all), so no two xdist workers ever share a domain."""
+    """The ROS_DOMAIN_IDs this pytest process tries first: every ``workers``-th of
+    DOMAIN_POOL, from the worker's index on (gw0 the first, gw1 the second, ...; a run
+    without xdist has them all), so no two xdist workers of a run ever share a domain."""
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0") if worker is None else worker
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) if workers is None else workers
     index = int(worker.removeprefix("gw"))
@@ -66,19 +70,37 @@ def domain_ids(worker: str | None = None, workers: int | None = None) -> list[in
     return list(DOMAIN_POOL[index::workers])
 
 
-_free_domain_ids: Iterator[int] | None = None
+DOMAIN_LOCKS = Path(tempfile.gettempdir()) / "mrf_occupancy_ros-test-domains"
+"""One lock file a ROS_DOMAIN_ID: a pytest process holds the lock of each id it took until
+it exits, so a second test run on the machine at the same time (another checkout, CI)
+takes other ids."""
+_claimed: list[int] = []
+_lock_files: list[Any] = []
+
+
+def _claim(domain_id: int) -> bool:
+    """Lock ``domain_id`` for this process (until it exits); False if another process has."""
+    DOMAIN_LOCKS.mkdir(exist_ok=True)
+    handle = (DOMAIN_LOCKS / f"{domain_id}.lock").open("a")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return False
+    _lock_files.append(handle)
+    return True
 
 
 def next_domain_id() -> int:
-    """A ROS_DOMAIN_ID that no other DDS test of this pytest run has used or will use (each
-    xdist worker hands out its own share of DOMAIN_POOL, from its first call on)."""
-    global _free_domain_ids
-    if _free_domain_ids is None:
-        _free_domain_ids = iter(domain_ids())
-    try:
-        return next(_free_domain_ids)
-    except StopIteration:
-        raise RuntimeError("the DDS tests ran out of ROS_DOMAIN_IDs: DOMAIN_POOL is too small") from None
+    """A ROS_DOMAIN_ID that no other DDS test of this pytest run, nor any other pytest
+    process on the machine running this suite, has used or will use: this xdist worker's
+    share of DOMAIN_POOL first, then the rest of it, each id locked (DOMAIN_LOCKS)."""
+    mine = domain_ids()
+    for domain_id in [*mine, *(d for d in DOMAIN_POOL if d not in mine)]:
+        if domain_id not in _claimed and _claim(domain_id):
+            _claimed.append(domain_id)
+            return domain_id
+    raise RuntimeError("the DDS tests ran out of ROS_DOMAIN_IDs: DOMAIN_POOL is too small")
 
 
 def dds_environment(domain_id: int) -> dict[str, str]:
