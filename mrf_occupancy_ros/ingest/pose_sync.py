@@ -234,11 +234,22 @@ class _Waiting(Generic[Item]):
 class ScanSynchronizer(Generic[Item]):
     """Pairs scans with placements from ``source``; scans may wait for inputs not yet received."""
 
-    def __init__(self, source: PoseSource, max_scan_wait: float = 0.5, max_waiting: int = 100):
+    def __init__(
+        self,
+        source: PoseSource,
+        max_scan_wait: float = 0.5,
+        max_waiting: int = 100,
+        stall_after: float | None = None,
+    ):
         self.source = source
         self.max_scan_wait = max_scan_wait
         self.max_waiting = max_waiting
+        self.stall_after = stall_after
+        """With a value (s): a gap longer than this between two calls means the caller was
+        starved (its inputs may be queued unread), so the gap does not count against the
+        waiting scans' waits. None (offline): every second of the clock counts."""
         self._waiting: deque[_Waiting[Item]] = deque()
+        self._last_call: float | None = None
 
     @property
     def waiting(self) -> int:
@@ -249,6 +260,7 @@ class ScanSynchronizer(Generic[Item]):
         self, stamp: float, item: Item, now: float, frame: str = ""
     ) -> list[Matched[Item] | Unmatched[Item]]:
         """Match a scan now, queue it, or reject it; returns every scan resolved."""
+        self._forgive_stall(now)
         if self.source.covers(stamp, frame):
             return [self._match(stamp, item, frame)]
         results: list[Matched[Item] | Unmatched[Item]] = []
@@ -259,6 +271,7 @@ class ScanSynchronizer(Generic[Item]):
 
     def poll(self, now: float) -> list[Matched[Item] | Unmatched[Item]]:
         """Resolve waiting scans that the inputs now cover or whose wait has ended."""
+        self._forgive_stall(now)
         results: list[Matched[Item] | Unmatched[Item]] = []
         still: deque[_Waiting[Item]] = deque()
         for waiting in self._waiting:
@@ -270,6 +283,15 @@ class ScanSynchronizer(Generic[Item]):
                 still.append(waiting)
         self._waiting = still
         return results
+
+    def _forgive_stall(self, now: float) -> None:
+        """Move the waiting scans' deadlines on by a stall of the caller (see stall_after)."""
+        if self.stall_after is not None and self._last_call is not None:
+            gap = now - self._last_call
+            if gap > self.stall_after:
+                for waiting in self._waiting:
+                    waiting.deadline += gap
+        self._last_call = now
 
     def flush(self) -> list[Matched[Item] | Unmatched[Item]]:
         """Resolve every waiting scan now (end of a bag, shutdown)."""

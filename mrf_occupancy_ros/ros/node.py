@@ -72,6 +72,9 @@ TF_TOPICS = ("/tf", "/tf_static")
 """Absolute, as tf2_ros subscribes them (a namespaced robot remaps them)."""
 POLL_PERIOD = 0.05
 """Seconds between checks for scans whose wait for a pose has ended."""
+STALL_AFTER = 4 * POLL_PERIOD
+"""Seconds without a call into the pipeline after which the executor was starved (a loaded
+CPU, numba loading its kernels): that time does not count against waiting scans."""
 RAW_MAP_STEM, FILTERED_MAP_STEM = "map_raw", "map"
 """~/save_map writes <stem>.pgm + <stem>.yaml of both maps into map_save_dir."""
 Result = TypeVar("Result")
@@ -109,6 +112,7 @@ class MrfMapperNode(Node):
         except (ValueError, StateError) as error:
             raise StartupError(str(error)) from None
         self.pipeline = pipeline_from_params(mapper, settings, self._pose_source(settings))
+        self.pipeline.sync.stall_after = STALL_AFTER
         self._log = RejectionLog(self.get_logger())
         self.pipeline.on_internal_error = lambda trace: self._log.internal_error("integration", trace)
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling

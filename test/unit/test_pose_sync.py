@@ -161,6 +161,28 @@ def test_a_waiting_scan_expires_after_max_scan_wait():
     assert isinstance(far, Unmatched) and far.reason == Reason.NO_POSE
 
 
+def test_a_stalled_caller_does_not_use_up_the_wait():
+    """With stall_after (the node's), a gap between calls longer than it (the executor was
+    starved while poses queued) is not counted: the scan is matched by the queued pose. The
+    same gap without stall_after (offline) ends the wait."""
+    for stall_after in (0.2, None):
+        sync = ScanSynchronizer(TopicPoses(0.1, 30.0), 0.5, 100, stall_after=stall_after)
+        add_pose(sync, 1.45, Pose2D(0, 0, 0), now=1.45)
+        assert sync.add_scan(1.5, "late", now=1.5) == []
+        assert sync.poll(now=1.6) == [] and sync.poll(now=1.7) == []  # a responsive caller
+        stalled = sync.poll(now=4.0)  # 2.3 s without a call, past the 2.0 s deadline
+        if stall_after is None:  # the wait ended: the nearest pose, held, not the queued one
+            assert len(stalled) == 1 and stalled[0].placement.pose == Pose2D(0, 0, 0) and sync.waiting == 0
+            continue
+        assert stalled == [] and sync.waiting == 1
+        (result,) = add_pose(sync, 1.55, Pose2D(1, 0, 0), now=4.01)  # the queued pose, read now
+        assert isinstance(result, Matched) and approx_pose(result.placement.pose, 0.5, 0.0, 0.0, 1e-9)
+        # A caller that keeps calling while no pose comes still ends the wait.
+        sync.add_scan(1.9, "no pose", now=4.05)
+        ended = [r for now in (4.1, 4.2, 4.3, 4.4, 4.5, 4.6) for r in sync.poll(now)]
+        assert [r.item for r in ended] == ["no pose"] and ended[0].reason == Reason.NO_POSE
+
+
 def test_flush_resolves_every_waiting_scan():
     sync = synchronizer(pose_tolerance=0.1, max_scan_wait=100.0)
     add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
