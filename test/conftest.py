@@ -27,6 +27,7 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 LONGEST_FIRST = (
+    "component/test_replay_live.py",
     "component/test_real_recordings.py",
     "component/test_node_state.py",
     "docs/test_real_data.py",
@@ -36,10 +37,9 @@ LONGEST_FIRST = (
     "component/test_replay.py",
 )
 """The modules of the longest tests (5-20 s each: processes on DDS, real logs, fuzzing),
-run first. pytest.ini's ``--dist loadgroup`` hands the tests out one at a time, the
-modules marked xdist_group first, each as one unit (test_replay_live's live replays,
-test_package's colcon build, test_cluster's cluster), so the long ones spread over both
-workers and short ones fill them to the end."""
+run first. pytest.ini's ``--dist loadgroup`` hands the tests out one at a time (a module
+marked xdist_group as one unit, first: test_package's colcon build, test_cluster's
+cluster), so the long ones spread over both workers and short ones fill them to the end."""
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

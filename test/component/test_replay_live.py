@@ -28,9 +28,7 @@ from support.dds import dds_environment, next_domain_id
 from support.installed import installed_script
 from support.paths import BAGS, CORRIDOR, CORRIDOR_PARAMS
 
-pytestmark = [pytest.mark.dds, pytest.mark.xdist_group("live_replays")]
-"""One xdist worker runs this module's tests, one after the other: two live replays (each a
-replay and a node process, busy for seconds) at once could starve a node on 2 cores."""
+pytestmark = pytest.mark.dds
 
 REPLAY = installed_script("mrf_replay")
 MAPPER = installed_script("mrf_mapper")
