@@ -61,12 +61,10 @@ INPUT_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 def domain_ids(worker: str | None = None, workers: int | None = None) -> list[int]:
     """The ROS_DOMAIN_IDs this pytest process tries first: every ``workers``-th of
     DOMAIN_POOL, from the worker's index on (gw0 the first, gw1 the second, ...; a run
-    without xdist has them all), so no two xdist workers of a run ever share a domain."""
+    without xdist has them all); the locks below keep ids apart whatever the slices."""
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0") if worker is None else worker
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) if workers is None else workers
-    index = int(worker.removeprefix("gw"))
-    if not 0 <= index < workers:
-        raise RuntimeError(f"xdist worker {worker} is not one of {workers}")
+    index = int(worker.removeprefix("gw")) % workers  # gw2 replaces a crashed gw0 or gw1
     return list(DOMAIN_POOL[index::workers])
 
 
