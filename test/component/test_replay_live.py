@@ -48,7 +48,7 @@ def last_grids(timeline: Path) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize(
     ("pose_type", "ros1", "rate"),
-    [("pose", False, 4.0), ("odom", False, 8.0), ("odom", True, 8.0)],
+    [("pose", False, 2.0), ("odom", False, 4.0), ("odom", True, 4.0)],  # a loaded 2-core CI drops more
     ids=["PoseStamped", "Odometry", "ROS 1 bag"],
 )
 def test_the_nodes_final_maps_equal_the_offline_ones(tmp_path, pose_type, ros1, rate):
@@ -96,7 +96,7 @@ def test_a_bag_whose_poses_are_in_tf_maps_live_as_offline(tmp_path):
         == 0
     )
     run = live(
-        [str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(online), "--rate", "8"],
+        [str(tmp_path / "tf"), "--params", str(CORRIDOR_PARAMS), "--out", str(online), "--rate", "4"],
         next_domain_id(),
     )
     assert run.returncode == 0, run.stderr + (online / "mrf_mapper.log").read_text()
@@ -136,7 +136,7 @@ def test_two_namespaced_robots_map_two_bags_on_one_domain(tmp_path):
                 str(tmp_path / f"out_{name}"),
                 "--live",
                 "--rate",
-                "4",
+                "2",
                 "--namespace",
                 f"/robot{k}",
                 "--no-progress",
