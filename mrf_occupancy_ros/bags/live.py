@@ -217,6 +217,8 @@ def live_replay(
             "namespace": namespace or "/",
             "ros_domain_id": os.environ.get("ROS_DOMAIN_ID", "0"),
             "node_scans_received": received,
+            "node_poses_received": recorder.count("poses_received"),
+            "node_transforms_received": recorder.count("transforms_received"),
             "node_compiled_scans": recorder.count("compiled_scans"),
             "map_messages": len(recorder.maps),
             "equal_to_offline": equal,

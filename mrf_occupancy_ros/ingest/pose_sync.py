@@ -248,6 +248,11 @@ class ScanSynchronizer(Generic[Item]):
         """With a value (s): a gap longer than this between two calls means the caller was
         starved (its inputs may be queued unread), so the gap does not count against the
         waiting scans' waits. None (offline): every second of the clock counts."""
+        self.input_lag = 0.0
+        """Seconds the newest pose or transform sat in its queue before the caller took it
+        (the node's, from DDS's receipt time; 0 offline). Waiting scans wait that much
+        longer: while the caller is behind on its inputs, the poses a scan waits for may
+        have arrived and be queued unread."""
         self._waiting: deque[_Waiting[Item]] = deque()
         self._last_call: float | None = None
 
@@ -277,7 +282,7 @@ class ScanSynchronizer(Generic[Item]):
         for waiting in self._waiting:
             if self.source.covers(waiting.stamp, waiting.frame):
                 results.append(self._match(waiting.stamp, waiting.item, waiting.frame))
-            elif now >= waiting.deadline:
+            elif now >= waiting.deadline + self.input_lag:
                 results.append(self._resolve_expired(waiting))
             else:
                 still.append(waiting)

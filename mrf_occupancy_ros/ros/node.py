@@ -9,8 +9,8 @@ laser_yaw; with ``pose_source: tf`` each scan is placed by the chain of transfor
 ``map_frame`` to its frame, from ``/tf`` and ``/tf_static`` (our frame tree, no tf2).
 
 Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; depth 50) and
-``pose`` (type per ``pose_type``; best effort too, depth 100), or ``/tf`` and ``/tf_static``
-(tf2_ros's listener QoS: reliable, depth 100; /tf_static transient_local). Publishes
+``pose`` (type per ``pose_type``; best effort too, depth 1000), or ``/tf`` and ``/tf_static``
+(tf2_ros's listener QoS: reliable; /tf depth 1000, /tf_static transient_local). Publishes
 ``map`` (filtered), ``map_raw`` and ``map_metadata`` (reliable, transient_local, depth 1)
 every ``publish_period`` seconds when the map changed, and ``/diagnostics``. Services
 ``~/save_map``, ``~/reset``, ``~/pause``. With ``state_path`` set, the map continues from
@@ -20,9 +20,10 @@ seconds and at shutdown (node_state).
 
 from __future__ import annotations
 
+import time
 import traceback
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -129,9 +130,11 @@ class MrfMapperNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
         self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
         if settings["pose_source"] == PoseSourceMode.TF:
-            self.create_subscription(TFMessage, TF_TOPICS[0], lambda msg: self._on_tf(msg, False), TF_QOS)
             self.create_subscription(
-                TFMessage, TF_TOPICS[1], lambda msg: self._on_tf(msg, True), TF_STATIC_QOS
+                TFMessage, TF_TOPICS[0], lambda msg, info: self._on_tf(msg, info, False), TF_QOS
+            )
+            self.create_subscription(
+                TFMessage, TF_TOPICS[1], lambda msg, info: self._on_tf(msg, info, True), TF_STATIC_QOS
             )
         else:
             self.create_subscription(
@@ -174,16 +177,28 @@ class MrfMapperNode(Node):
             self.pipeline.stats.scans_rejected, lambda: self.pipeline.add_scan_msg(msg, self._now())
         )
 
-    def _on_pose(self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry) -> None:
+    def _on_pose(
+        self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry, info: Mapping[str, int | None]
+    ) -> None:
+        self._note_input_lag(info)
         self._consume(
             self.pipeline.stats.poses_rejected, lambda: self.pipeline.add_pose_msg(msg, self._now())
         )
 
-    def _on_tf(self, msg: TFMessage, static: bool) -> None:
+    def _on_tf(self, msg: TFMessage, info: Mapping[str, int | None], static: bool) -> None:
+        self._note_input_lag(info)
         self._consume(
             self.pipeline.stats.transforms_rejected,
             lambda: self.pipeline.add_transforms_msg(msg, self._now(), static),
         )
+
+    def _note_input_lag(self, info: Mapping[str, int | None]) -> None:
+        """How long this pose or transform message sat in its queue, from the middleware's
+        receipt time (system clock, ns) in rclpy's MessageInfo: waiting scans wait that much
+        longer (ScanSynchronizer.input_lag). A middleware that gives no receipt time: 0."""
+        received = info.get("received_timestamp") or 0
+        lag = (time.time_ns() - received) * 1e-9 if received > 0 else 0.0
+        self.pipeline.sync.input_lag = max(0.0, lag)
 
     def _on_poll_timer(self) -> None:
         self._consume(self.pipeline.stats.scans_rejected, lambda: self.pipeline.poll(self._now()))

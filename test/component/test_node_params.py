@@ -110,16 +110,16 @@ def test_params_file_sets_every_parameter(launch: Launcher, tmp_path: Path) -> N
     )
     subscriptions = {sub.topic_name: sub for sub in node.subscriptions}
     assert "/pose" not in subscriptions  # pose_source tf: /tf and /tf_static, as tf2_ros listens
-    for topic, durability in (
-        ("/tf", QoSDurabilityPolicy.VOLATILE),
-        ("/tf_static", QoSDurabilityPolicy.TRANSIENT_LOCAL),
+    for topic, durability, depth in (
+        ("/tf", QoSDurabilityPolicy.VOLATILE, 1000),  # 10 s of 100 Hz transforms while busy
+        ("/tf_static", QoSDurabilityPolicy.TRANSIENT_LOCAL, 100),
     ):
         qos = subscriptions[topic].qos_profile
         assert subscriptions[topic].msg_type is TFMessage
         assert (qos.reliability, qos.durability, qos.depth) == (
             QoSReliabilityPolicy.RELIABLE,
             durability,
-            100,
+            depth,
         )
     node, _ = launch(pose_source="topic", pose_type="nav_msgs/msg/Odometry")
     (pose_subscription,) = [sub for sub in node.subscriptions if sub.topic_name == "/pose"]
@@ -129,7 +129,7 @@ def test_params_file_sets_every_parameter(launch: Launcher, tmp_path: Path) -> N
     assert (qos.reliability, qos.durability, qos.depth) == (
         QoSReliabilityPolicy.BEST_EFFORT,
         QoSDurabilityPolicy.VOLATILE,
-        100,
+        1000,
     )
 
 

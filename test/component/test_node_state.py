@@ -55,7 +55,7 @@ DOMAIN_ID = next_domain_id()
 in any order, on either worker, each worker with its own ids), so no other test's nodes are
 ever seen."""
 POSE_BATCH = 50
-"""Poses published before waiting for the node to count them (its reader keeps 100)."""
+"""Poses published before waiting for the node to count them (its reader keeps 1000)."""
 SCAN_GAP = 0.03
 """Seconds between best-effort scans into the node, so its queue never overflows."""
 

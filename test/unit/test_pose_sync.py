@@ -254,3 +254,22 @@ def test_a_clock_jump_back_restarts_the_buffer_instead_of_starving_it():
     assert buffer.interpolate(5.5, tolerance=1.0) == Pose2D(5.5, 0.0, 0.0)
     buffer.add(0.5, Pose2D(0.0, 0.0, 0.0))  # late, but within the span of the newest: kept
     assert len(buffer) == 12
+
+
+def test_a_caller_behind_on_its_poses_waits_as_long_as_they_sat_queued():
+    """input_lag (the node's: how long the newest pose sat in its queue) moves every
+    waiting scan's end on by that much: the scan waits for the poses queued behind it,
+    and once the caller has caught up (lag back near 0) a scan with no pose still ends."""
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+    add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
+    assert sync.add_scan(1.5, "queued behind", now=1.5) == []  # its wait ends at 2.0
+    sync.input_lag = 0.8  # the pose just taken was received 0.8 s ago
+    assert add_pose(sync, 1.1, Pose2D(0.1, 0, 0), now=2.2) == [] and sync.waiting == 1
+    assert sync.poll(now=2.79) == [] and sync.waiting == 1
+    (result,) = add_pose(sync, 1.55, Pose2D(1, 0, 0), now=2.79)
+    assert isinstance(result, Matched) and result.item == "queued behind"
+    sync.input_lag = 0.001  # caught up: a scan no pose comes for ends on time
+    sync.add_scan(2.5, "no pose", now=2.8)
+    assert sync.poll(now=3.29) == []
+    (ended,) = sync.poll(now=3.302)
+    assert isinstance(ended, Unmatched) and ended.reason == Reason.NO_POSE
