@@ -1,7 +1,7 @@
 """mrf_replay on Dask distributed (cluster.py): a real LocalCluster of 2 worker processes
 maps simulated corridor bags into the serial map bit for bit; --scheduler errors are one
-line and exit 2; --jobs 1 never imports dask. (test_replay.py's --jobs test runs the
-embedded cluster that --jobs N starts.)"""
+line and exit 2; --jobs 1 never imports dask. --jobs 2 runs on local_cluster(2), the
+function that made the module's cluster: that one stands in, so no second cluster starts."""
 
 from __future__ import annotations
 
@@ -11,16 +11,16 @@ import socket
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
-from distributed import Client
 
 from mrf_occupancy_ros.bags import replay
-from mrf_occupancy_ros.bags.cluster import local_cluster
 from mrf_occupancy_ros.bags.mapping import map_bags
 from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.replay import main
+from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
 from support.paths import CORRIDOR, CORRIDOR_PARAMS
@@ -34,7 +34,10 @@ pytestmark = pytest.mark.xdist_group("local_cluster")
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A running LocalCluster of 2 worker processes, as `dask scheduler` + 2 `dask worker`."""
+    """A running LocalCluster of 2 worker processes, as `dask scheduler` + 2 `dask worker`.
+    (Dask is imported here, not at collection: only the xdist worker of this module pays.)"""
+    from mrf_occupancy_ros.bags.cluster import local_cluster
+
     with local_cluster(2) as running:
         yield running
 
@@ -66,6 +69,8 @@ def test_the_local_cluster_is_two_spawned_processes_listening_on_localhost_only(
     for address, worker in info["workers"].items():
         assert address.startswith(LOOPBACK) and worker["nanny"].startswith(LOOPBACK)
         assert worker["nthreads"] == 1
+    from distributed import Client
+
     with Client(cluster, set_as_default=False) as client:
         pids = client.run(os.getpid)
         http = client.run(lambda dask_worker: dask_worker.http_server.address)
@@ -99,6 +104,42 @@ def test_bags_mapped_on_two_workers_equal_the_serial_map_bit_for_bit(cluster, ba
     held = map_bags(plans, values, holdout_every=4, scheduler=cluster.scheduler_address)
     assert len(held.held_out) == len(held_serial.held_out) == 2 * 24
     np.testing.assert_array_equal(held.mapper.raw, held_serial.mapper.raw)
+
+
+def test_jobs_2_maps_on_a_local_cluster_of_2_and_the_per_bag_maps_add_up(cluster, bags, monkeypatch):
+    """map_bags(jobs=2) (``--jobs 2``) asks local_cluster for 2 workers and maps there, bit
+    for bit the serial map; that map is the sum of the bags mapped alone, L = L_a + L_b on
+    the common lattice, and F = v_n (*) L (the filter is linear)."""
+    asked: list[int] = []
+
+    @contextmanager
+    def the_running_cluster(workers: int):
+        asked.append(workers)
+        yield cluster
+
+    monkeypatch.setattr("mrf_occupancy_ros.bags.cluster.local_cluster", the_running_cluster)
+    plans = [plan_bag(path) for path in bags]
+    assert [p.pose_topic for p in plans] == ["/pose", "/odom"]  # found without --pose-topic
+    values = corridor_values()
+    serial, parallel = map_bags(plans, values, jobs=1), map_bags(plans, values, jobs=2)
+    assert asked == [2]
+    assert (
+        parallel.combine
+        == "sum of 2 per-bag maps, mapped in parallel by 2 Dask worker processes (local cluster)"
+    )
+    for layer in LAYERS:
+        np.testing.assert_array_equal(getattr(serial.mapper, layer), getattr(parallel.mapper, layer))
+    assert serial.mapper.origin == parallel.mapper.origin
+    total = np.zeros(serial.mapper.shape)
+    for plan in plans:
+        alone = map_bags([plan], values).mapper
+        x0 = round((alone.origin[0] - serial.mapper.origin[0]) / 0.1)
+        y0 = round((alone.origin[1] - serial.mapper.origin[1]) / 0.1)
+        total[y0 : y0 + alone.shape[0], x0 : x0 + alone.shape[1]] += alone.raw
+    np.testing.assert_allclose(serial.mapper.raw, total, atol=1e-5)
+    np.testing.assert_allclose(
+        serial.mapper.filtered, filter_map(serial.mapper.raw, serial.mapper.kernel), atol=1e-4
+    )
 
 
 def test_mrf_replay_scheduler_writes_the_serial_maps(cluster, bags, tmp_path, capsys):
@@ -154,8 +195,15 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_seconds(tmp_path
 def test_with_clamping_the_bags_map_in_order_here_without_the_cluster(bags):
     values = corridor_values() | {"clamp": True}
     plans = [plan_bag(path) for path in bags]
-    result = map_bags(plans, values, scheduler=f"{LOOPBACK}{free_port()}")  # never contacted
-    assert "in order" in result.combine and "clamping" in result.notes[0]
+    for where in ({"scheduler": f"{LOOPBACK}{free_port()}"}, {"jobs": 2}):  # never contacted, none started
+        result = map_bags(plans, values, **where)
+        assert "in order" in result.combine and "clamping" in result.notes[0]
+        assert (
+            values["clamp_min"] - 1e-6
+            <= result.mapper.raw.min()
+            < result.mapper.raw.max()
+            <= values["clamp_max"] + 1e-6
+        )
 
 
 def test_with_one_job_dask_is_never_imported(tmp_path):

@@ -1,6 +1,7 @@
 """The installed ``mrf_mapper`` executable as a subprocess over real DDS: maps equal to the
-core's, throttled warnings, SIGTERM / SIGINT exit 0 (saving with save_on_shutdown), and
-unusable parameters or params files exit 2 with one line on stderr.
+core's, throttled warnings, SIGTERM exits 0 (saving with save_on_shutdown), and unusable
+parameters or params files exit 2 with one line on stderr. (SIGINT: test_replay_live's
+nodes are stopped with it, and their logs checked.)
 """
 
 from __future__ import annotations
@@ -94,23 +95,6 @@ def test_executable_maps_like_the_core_and_saves_on_sigterm(tmp_path: Path) -> N
             read_pgm(save_dir / f"{name}.pgm"), occupancy_to_pixels(values), err_msg=name
         )
         assert read_map(save_dir / f"{name}.yaml").origin[:2] == reference.origin
-
-
-@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signals_shut_the_node_down_cleanly(tmp_path: Path, signal_number: int) -> None:
-    domain_id = next_domain_id()
-    path = params_file(tmp_path)
-    node = mapper_process(domain_id, tmp_path / "node.log", "--params-file", str(path))
-    with ros_context(domain_id) as context, node as process:
-        harness = Harness(context)
-        try:
-            harness.node_diagnostics()  # the node has started
-        finally:
-            harness.close()
-        process.send_signal(signal_number)
-        assert wait_exit(process) == 0
-    log = (tmp_path / "node.log").read_text()
-    assert not any(problem in log for problem in ("Traceback", "internal error", "Failed to publish")), log
 
 
 UNUSABLE = [

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -45,7 +44,14 @@ from support.dds import (
     settings,
 )
 from support.drive import drive, layers_of
-from support.node_process import EXECUTABLE, diagnostics_value, mapper_process, params_file, wait_exit
+from support.node_process import (
+    EXECUTABLE,
+    diagnostics_value,
+    mapper_process,
+    params_file,
+    publish_until_heard,
+    wait_exit,
+)
 from support.paths import CORRIDOR
 
 pytestmark = pytest.mark.dds
@@ -54,10 +60,8 @@ DOMAIN_ID = next_domain_id()
 """This module's own ROS_DOMAIN_ID (taken when it is imported; xdist runs a module's tests
 in any order, on either worker, each worker with its own ids), so no other test's nodes are
 ever seen."""
-POSE_BATCH = 50
-"""Poses published before waiting for the node to count them (its reader keeps 1000)."""
-SCAN_GAP = 0.03
-"""Seconds between best-effort scans into the node, so its queue never overflows."""
+SCAN_GAP = 0.01
+"""Seconds between best-effort scans into the node (its reader keeps 50: none overflows)."""
 
 Start = Callable[..., tuple[MrfMapperNode, Harness]]
 
@@ -76,32 +80,28 @@ def counted(inbox: Any, key: str) -> int:
 
 
 def feed(harness: Harness, poses: list[Any], scans: list[Any]) -> None:
-    """Every pose (in batches the node counts), then the scans, paced, until the node
-    has integrated them all (checked by its diagnostics)."""
+    """Every pose, then the scans, paced, until the node has integrated them all (checked
+    by its diagnostics). Its readers are best effort: frameless poses and unstamped scans
+    (both rejected) go first, until the node hears one."""
     diagnostics = harness.node_diagnostics()
     integrated_before = counted(diagnostics, "scans_integrated")
     pose_publisher = harness.publisher(PoseStamped, "pose")
-    # The node's pose reader is best effort: send only once both sides have matched.
-    harness.spin_until(lambda: pose_publisher.get_subscription_count() > 0, "the pose reader to match")
-    harness.spin_for(0.5)
-    for start in range(0, len(poses), POSE_BATCH):
-        batch = poses[start : start + POSE_BATCH]
-        for msg in batch:
-            pose_publisher.publish(msg)
-        total = start + len(batch)
-        harness.spin_until(lambda total=total: counted(diagnostics, "poses_received") >= total, "poses")
+    frameless = publish_until_heard(harness, pose_publisher, PoseStamped(), diagnostics, "poses_received")
+    for msg in poses:  # fewer than the 1000 the node's reader keeps
+        pose_publisher.publish(msg)
+    harness.spin_until(lambda: counted(diagnostics, "poses_received") == frameless + len(poses), "poses")
     scan_publisher = harness.publisher(LaserScan, "scan")
-    deadline = time.monotonic() + WAIT  # unstamped scans (rejected) until the best-effort reader matched
-    scan_publisher.publish(LaserScan())
-    while not harness.wait(lambda: counted(diagnostics, "scans_received"), 0.5):
-        assert time.monotonic() < deadline, f"the node received no scan within {WAIT} s"
-        scan_publisher.publish(LaserScan())
+    publish_until_heard(harness, scan_publisher, LaserScan(), diagnostics, "scans_received")
     for msg in scans:
         scan_publisher.publish(msg)
         harness.spin_for(SCAN_GAP)
     expected = integrated_before + len(scans)
     harness.spin_until(lambda: counted(diagnostics, "scans_integrated") == expected, "every scan integrated")
-    assert counted(diagnostics, "poses_rejected") == 0
+    assert (
+        counted(diagnostics, "poses_rejected")
+        == counted(diagnostics, "poses_rejected.wrong_frame")
+        == frameless
+    )
 
 
 def run_node(

@@ -96,16 +96,21 @@ def declared(*tags: str) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def workspace(tmp_path_factory: pytest.TempPathFactory, pytestconfig: pytest.Config) -> Path:
     """The README's workspace build, in a shell with nothing of ROS set up but the venv's
     setup.bash: this package and interfaces/tf2_msgs, built and installed into a temporary
-    install base. colcon must not warn (its AMENT_PREFIX_PATH check included)."""
+    install base emptied first. colcon must not warn (its AMENT_PREFIX_PATH check included).
+    The workspace's build/ and install/ live in pytest's cache folder, and build/ is kept
+    between runs as a workspace keeps it: the first build compiles tf2_msgs (25 s), a later
+    one is incremental (5 s; CMake installs into the prefix it was configured with, so the
+    install base keeps its path). A fresh clone (CI) builds from nothing."""
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
     assert colcon, "colcon is installed by the set-up"
-    work = tmp_path_factory.mktemp("colcon")
+    work, bases = tmp_path_factory.mktemp("colcon"), pytestconfig.cache.mkdir("colcon_workspace")
+    shutil.rmtree(bases / "install", ignore_errors=True)
     command = (
         f'source "{sys.prefix}/setup.bash" && "{colcon}" --log-base "{work}/log" build'
-        f' --base-paths . interfaces --build-base "{work}/build" --install-base "{work}/install"'
+        f' --base-paths . interfaces --build-base "{bases}/build" --install-base "{bases}/install"'
     )
     env = {name: value for name, value in os.environ.items() if not name.startswith(("AMENT_", "COLCON_"))}
     for name in ("CMAKE_PREFIX_PATH", "PYTHONPATH", "LD_LIBRARY_PATH", "VIRTUAL_ENV"):
@@ -116,7 +121,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     warnings = [line for line in result.stderr.splitlines() if "WARNING" in line]
     assert not warnings, warnings
-    return work / "install"
+    return bases / "install"
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,6 @@ from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.replay import Progress, bundled_bag, main, package_share
 from mrf_occupancy_ros.bags.typestore import grid_values
-from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.files.map_io import read_pgm
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
@@ -139,45 +138,6 @@ def test_the_corridor_reproduces_the_papers_result(corridor_run):
     assert filtered["free_recall"] == pytest.approx(0.9385, abs=5e-4)
     assert raw["wall_recall"] == pytest.approx(1 / 3, abs=5e-4)
     assert filtered["wall_recall"] == pytest.approx(0.0909, abs=5e-4)
-
-
-def sum_and_parallel(tmp_path, clamp=False):
-    simulate("corridor", tmp_path / "a", seed=11)
-    simulate("corridor", tmp_path / "b", seed=12, pose_type="odom")
-    values = load_params_file(CORRIDOR_PARAMS)
-    values["clamp"] = clamp
-    plans = [plan_bag(tmp_path / name) for name in "ab"]
-    return plans, values
-
-
-def test_jobs_sum_per_bag_maps_bit_for_bit_and_the_sum_is_additive(tmp_path):
-    plans, values = sum_and_parallel(tmp_path)
-    assert [p.pose_topic for p in plans] == ["/pose", "/odom"]  # found without --pose-topic
-    serial = map_bags(plans, values, jobs=1)
-    parallel = map_bags(plans, values, jobs=2)
-    assert serial.combine == "sum of 2 per-bag maps" and "parallel" in parallel.combine
-    for layer in ("raw", "filtered", "observed", "filtered_known", "raw_values", "filtered_values"):
-        np.testing.assert_array_equal(getattr(serial.mapper, layer), getattr(parallel.mapper, layer))
-    assert serial.mapper.origin == parallel.mapper.origin
-    alone = [map_bags([plan], values).mapper for plan in plans]
-    assert sum(run.stats.scans_integrated for run in serial.runs) == 2 * 96
-    total = np.zeros(serial.mapper.shape)
-    for mapper in alone:  # L = L_a + L_b on the common lattice
-        x0 = round((mapper.origin[0] - serial.mapper.origin[0]) / 0.1)
-        y0 = round((mapper.origin[1] - serial.mapper.origin[1]) / 0.1)
-        total[y0 : y0 + mapper.shape[0], x0 : x0 + mapper.shape[1]] += mapper.raw
-    np.testing.assert_allclose(serial.mapper.raw, total, atol=1e-5)
-    filtered = filter_map(serial.mapper.raw, serial.mapper.kernel)  # F == v_n (*) L
-    np.testing.assert_allclose(serial.mapper.filtered, filtered, atol=1e-4)
-    assert len(serial.views) == 2 * 96
-
-
-def test_with_clamping_bags_map_in_order_and_jobs_says_so(tmp_path):
-    plans, values = sum_and_parallel(tmp_path, clamp=True)
-    result = map_bags(plans, values, jobs=2)
-    assert "in order" in result.combine and "clamping" in result.notes[0]
-    assert result.mapper.raw.max() <= values["clamp_max"] + 1e-6
-    assert result.mapper.raw.min() >= values["clamp_min"] - 1e-6
 
 
 def test_single_storage_files_map_like_the_directory(tmp_path):

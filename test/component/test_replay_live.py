@@ -16,13 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.bags.mapping import map_bags
-from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.replay import main
 from mrf_occupancy_ros.bags.typestore import grid_values
-from mrf_occupancy_ros.files.map_io import read_map
-from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import Shape, simulate
 from support.dds import dds_environment, next_domain_id
 from support.installed import installed_script
@@ -52,13 +48,16 @@ def replay_offline(bag: Path, params: Path, out: Path) -> dict:
 
 
 def assert_live_as_offline(online: Path, offline: Path, pose_type: str) -> dict:
-    """The live run's summary says every input reached the node and its maps are the
-    offline ones; its map files and maps.mcap's final pair are the offline run's, byte for
-    byte; the node was started with the bag's pose source. Returns the live summary."""
+    """The live run's summary says every input reached the node, which SIGINT stopped
+    cleanly, and its maps are the offline ones; its map files and maps.mcap's final pair
+    are the offline run's, byte for byte; the node was started with the bag's pose source.
+    Returns the live summary."""
     summary = json.loads((online / "summary.json").read_text())
     assert summary["mode"] == "live" and summary["timeline_messages"] == 2  # the final pair
     live = summary["live"]
-    assert live["node_exit_code"] == 0
+    assert live["node_exit_code"] == 0  # stopped with SIGINT: a clean shutdown
+    log = (online / live["node_log"]).read_text()
+    assert not any(problem in log for problem in ("Traceback", "internal error", "Failed to publish")), log
     assert live["equal_to_offline"] == {"raw": True, "filtered": True}
     assert summary["scans_read"] == summary["scans_integrated"] == live["node_scans_received"] == 96
     assert live["node_poses_received"] == summary["poses_read"]
@@ -134,14 +133,6 @@ def test_two_namespaced_robots_map_a_ros1_odometry_bag_and_a_tf_bag_as_offline(t
     tf_summary = summaries["robot2"]
     assert tf_summary["pose_source"] == "tf: map -> odom -> base_link -> laser"
     assert tf_summary["fixed_frame"] == "map" and tf_summary["transforms_read"] > 500
-    # The TF bag maps as the same run with its poses on a topic and the mount as parameters.
-    simulate("corridor", tmp_path / "pose", seed=6, shape=Shape(pose_type="pose", laser_mount=mount))
-    values = {**load_params_file(params), "laser_x": 0.15, "laser_y": 0.05, "laser_yaw": 0.2}
-    by_pose = map_bags([plan_bag(tmp_path / "pose")], values).mapper
-    node_raw = read_map(tmp_path / "live_robot2" / "map_raw.yaml")
-    assert node_raw.values.shape == by_pose.shape and node_raw.origin[:2] == pytest.approx(by_pose.origin)
-    known = (node_raw.values >= 0) | (by_pose.raw_values >= 0)
-    assert np.mean(node_raw.values[known] == by_pose.raw_values[known]) > 0.99
 
 
 def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_path):

@@ -281,7 +281,7 @@ KILLED_SAVER = textwrap.dedent(
     from mrf_occupancy_ros.core.config import MapperConfig
     from mrf_occupancy_ros.files.state import save_state
 
-    mapper = OnlineMapper(MapperConfig(resolution=0.1, max_cells=10**7))
+    mapper = OnlineMapper(MapperConfig(resolution=0.1, max_cells=10**7, engine="numpy"))  # maps nothing
     shape = (1200, 1500)
     zeros = {name: np.zeros(shape, dtype) for name, dtype in
              (("raw", np.float32), ("filtered", np.float32), ("observed", bool), ("filtered_known", bool))}
