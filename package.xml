@@ -30,9 +30,6 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <!-- ruamel.yaml.clib (pip, or Debian's python3-ruamel.yaml.clib): the C parser that
-       rosbags' ruamel.yaml takes when it is there; bag metadata is read twice as fast.
-       Optional: without it, the same results. -->
   <!-- mrf_replay's jobs and scheduler options map bags on Dask distributed (cluster.py);
        neither dask nor distributed has a rosdep key in ros/rosdistro (not even a -pip one):
        pip install dask distributed (versions: constraints.txt). -->

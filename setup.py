@@ -30,7 +30,6 @@ setup(
     ],
     install_requires=[
         *("setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap"),
-        "ruamel.yaml.clib",  # the C parser rosbags' ruamel.yaml uses if there: bag metadata 2x faster
         *("dask", "distributed"),  # mrf_replay --jobs / --scheduler (cluster.py)
     ],
     zip_safe=True,
