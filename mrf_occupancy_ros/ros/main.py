@@ -40,6 +40,18 @@ def startup_message(error: Exception) -> str:
     return " ".join(RCL_SOURCE_LOCATION.sub("", str(error)).split()) or type(error).__name__
 
 
+def start(args: list[str] | None = None) -> tuple[RosSession, MrfMapperNode]:
+    """The node's session (initialised with ``args``, the command line) and the node in it,
+    not yet spinning; raises one of STARTUP_ERRORS for unusable arguments or parameters,
+    with nothing left open."""
+    session = RosSession(args)
+    try:
+        return session, MrfMapperNode(context=session.context)
+    except BaseException:
+        session.close()
+        raise
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the node. Our own signal handlers only ask the spin loop to stop, so the context
     is still valid while ``finish`` saves (its log lines reach /rosout); a second signal
@@ -48,14 +60,10 @@ def main(args: list[str] | None = None) -> None:
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: stop.set())
     engine.load_in_background()  # the numpy engine maps until the numba kernels are loaded
-    session: RosSession | None = None
     try:
-        session = RosSession(args)
-        node = MrfMapperNode(context=session.context)
+        session, node = start(args)
     except STARTUP_ERRORS as error:
         print(f"mrf_mapper: {startup_message(error)}", file=sys.stderr)
-        if session is not None:
-            session.close()
         sys.exit(2)
     session.add(node)
     try:

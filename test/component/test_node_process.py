@@ -16,6 +16,7 @@ from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import LaserScan
 
 from mrf_occupancy_ros.files.map_io import occupancy_to_pixels, read_map, read_pgm
+from mrf_occupancy_ros.ros.main import STARTUP_ERRORS, start, startup_message
 from support.dds import (
     WAIT,
     Harness,
@@ -122,37 +123,66 @@ UNUSABLE_FILES = [
 ]
 
 
-@pytest.fixture(scope="module")
-def refusal_environment() -> dict[str, str]:
-    """One domain for every run that exits at start (a node lives there for a moment at most)."""
-    return dds_environment(next_domain_id())
+def refused_in_process(ros_args: list[str], capfd: pytest.CaptureFixture[str]) -> str:
+    """The line the executable prints (startup_message) for ``ros_args``, made in this
+    process by ros.main.start; nothing else reaches stdout or stderr (rcl included)."""
+    capfd.readouterr()
+    with pytest.raises(STARTUP_ERRORS) as error:
+        start(["mrf_mapper", "--ros-args", *ros_args])
+    line = f"mrf_mapper: {startup_message(error.value)}"
+    assert "\n" not in line and " at /" not in line, line  # one line, rcl's source locations left out
+    assert capfd.readouterr() == ("", ""), ros_args
+    return line
 
 
-def refusal(ros_args: list[str], environment: dict[str, str]) -> str:
-    """The executable's one stderr line when it refuses to start: exit 2, no traceback."""
-    command = [str(EXECUTABLE), "--ros-args", *ros_args]
-    result = subprocess.run(command, env=environment, capture_output=True, text=True, timeout=WAIT)
-    assert result.returncode == 2, (ros_args, result.stderr)
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("mrf_mapper: "), (ros_args, result.stderr)
-    assert " at /" not in lines[0], lines[0]  # rcl's source locations are left out
-    assert "Traceback" not in result.stderr and not result.stdout, result.stdout
-    return lines[0]
+def params_file_args(tmp_path: Path, name: str, text: str | None) -> list[str]:
+    path = tmp_path / f"{name}.yaml"
+    if text is not None:
+        path.write_text(text)
+    return ["--params-file", str(path)]
 
 
-def test_unusable_parameters_exit_2_with_one_line(refusal_environment: dict[str, str]) -> None:
-    for ros_args, message in UNUSABLE:
-        assert message in refusal(ros_args, refusal_environment), ros_args
+@pytest.mark.parametrize(("ros_args", "message"), UNUSABLE, ids=[" ".join(case[0]) for case in UNUSABLE])
+def test_unusable_parameters_are_refused_in_one_line(
+    ros_args: list[str], message: str, domain_id: int, monkeypatch: pytest.MonkeyPatch, capfd
+) -> None:
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    assert message in refused_in_process(ros_args, capfd)
 
 
 @pytest.mark.parametrize(
     ("name", "text", "expected"), UNUSABLE_FILES, ids=[case[0] for case in UNUSABLE_FILES]
 )
-def test_unusable_params_files_exit_2_with_one_line(
-    tmp_path: Path, refusal_environment: dict[str, str], name: str, text: str | None, expected: list[str]
+def test_unusable_params_files_are_refused_in_one_line(
+    tmp_path: Path,
+    domain_id: int,
+    monkeypatch: pytest.MonkeyPatch,
+    capfd,
+    name: str,
+    text: str | None,
+    expected: list[str],
 ) -> None:
-    path = tmp_path / f"{name}.yaml"
-    if text is not None:
-        path.write_text(text)
-    line = refusal(["--params-file", str(path)], refusal_environment)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    line = refused_in_process(params_file_args(tmp_path, name, text), capfd)
     assert all(part in line for part in expected), line
+
+
+@pytest.mark.parametrize(
+    "case",
+    [UNUSABLE[4], UNUSABLE[6], UNUSABLE_FILES[0]],  # a parameter's range, rcl_init, a missing file
+    ids=["kernel_size", "log-level", "missing params file"],
+)
+def test_the_executable_exits_2_with_that_line_only(
+    tmp_path: Path, domain_id: int, monkeypatch: pytest.MonkeyPatch, capfd, case: tuple
+) -> None:
+    """The executable (a process of its own: exit code 2, no traceback) prints exactly the
+    line made in-process above."""
+    ros_args = case[0] if len(case) == 2 else params_file_args(tmp_path, case[0], case[1])
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    expected = refused_in_process(ros_args, capfd)
+    command = [str(EXECUTABLE), "--ros-args", *ros_args]
+    result = subprocess.run(
+        command, env=dds_environment(domain_id), capture_output=True, text=True, timeout=WAIT
+    )
+    assert result.returncode == 2, (ros_args, result.stderr)
+    assert result.stderr == expected + "\n" and not result.stdout, result.stderr
