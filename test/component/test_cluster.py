@@ -51,6 +51,12 @@ def bags(tmp_path_factory):
     return [folder / "a", folder / "b"]
 
 
+@pytest.fixture(scope="module")
+def serial(bags):
+    """The two bags mapped in order in this process (read only)."""
+    return map_bags([plan_bag(path) for path in bags], corridor_values(), jobs=1)
+
+
 def corridor_values() -> dict:
     return load_params_file(CORRIDOR_PARAMS)
 
@@ -78,11 +84,10 @@ def test_the_local_cluster_is_two_spawned_processes_listening_on_localhost_only(
     assert set(http.values()) == {"127.0.0.1"}
 
 
-def test_bags_mapped_on_two_workers_equal_the_serial_map_bit_for_bit(cluster, bags):
+def test_bags_mapped_on_two_workers_equal_the_serial_map_bit_for_bit(cluster, bags, serial):
     plans = [plan_bag(path) for path in bags]
     values = corridor_values()
     seen: list[int] = []
-    serial = map_bags(plans, values, jobs=1)
     parallel = map_bags(plans, values, scheduler=cluster.scheduler_address, progress=seen.append)
     assert serial.combine == "sum of 2 per-bag maps"
     assert parallel.combine == (
@@ -106,7 +111,7 @@ def test_bags_mapped_on_two_workers_equal_the_serial_map_bit_for_bit(cluster, ba
     np.testing.assert_array_equal(held.mapper.raw, held_serial.mapper.raw)
 
 
-def test_jobs_2_maps_on_a_local_cluster_of_2_and_the_per_bag_maps_add_up(cluster, bags, monkeypatch):
+def test_jobs_2_maps_on_a_local_cluster_of_2_and_the_per_bag_maps_add_up(cluster, bags, serial, monkeypatch):
     """map_bags(jobs=2) (``--jobs 2``) asks local_cluster for 2 workers and maps there, bit
     for bit the serial map; that map is the sum of the bags mapped alone, L = L_a + L_b on
     the common lattice, and F = v_n (*) L (the filter is linear)."""
@@ -121,7 +126,7 @@ def test_jobs_2_maps_on_a_local_cluster_of_2_and_the_per_bag_maps_add_up(cluster
     plans = [plan_bag(path) for path in bags]
     assert [p.pose_topic for p in plans] == ["/pose", "/odom"]  # found without --pose-topic
     values = corridor_values()
-    serial, parallel = map_bags(plans, values, jobs=1), map_bags(plans, values, jobs=2)
+    parallel = map_bags(plans, values, jobs=2)
     assert asked == [2]
     assert (
         parallel.combine

@@ -154,9 +154,10 @@ def test_a_ros1_bag_maps_bit_for_bit_like_the_rosbag2_it_came_from(tmp_path):
     ros1 = convert(rosbag2, tmp_path / "tf.bag")
     assert ros1.read_bytes().startswith(b"#ROSBAG V2.0\n")
     assert plan_bag(ros1).pose_source == plan_bag(rosbag2).pose_source
-    assert_same_maps(mapped(ros1), mapped(rosbag2))
+    reference = mapped(rosbag2)
+    assert_same_maps(mapped(ros1), reference)
     also = sim(tmp_path / "sim.bag", pose_type="tf", laser_mount=MOUNT, scan_topic="/base_scan", ros1=True)
-    assert_same_maps(mapped(also), mapped(rosbag2))  # mrf_sim --ros1 is that conversion
+    assert_same_maps(mapped(also), reference)  # mrf_sim --ros1 is that conversion
 
 
 def test_a_folder_of_ros1_bags_is_one_recording(tmp_path):
