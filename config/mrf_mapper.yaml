@@ -14,7 +14,7 @@
     laser_yaw: 0.0                             # Laser heading on the robot base (rad).
     # Time synchronisation of scans with poses.
     pose_tolerance: 0.1                        # Largest scan-to-pose stamp gap accepted (s).
-    max_scan_wait: 0.5                         # How long a scan may wait for a newer pose (s).
+    max_scan_wait: 0.5                         # How long a scan waits for a newer pose (s; longer while poses sit unread).
     max_waiting_scans: 100                     # [start] Scans that may wait for poses at once.
     pose_buffer_span: 30.0                     # [start] Seconds of poses kept for matching.
     # Map and sensor model.

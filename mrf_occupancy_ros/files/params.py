@@ -103,7 +103,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("laser_yaw", 0.0, "Laser heading on the robot base (rad).", low=-2 * math.pi, high=2 * math.pi),
     # Time synchronisation.
     ParamSpec("pose_tolerance", 0.1, "Largest scan-to-pose stamp gap accepted (s).", low=0.0, high=10.0),
-    ParamSpec("max_scan_wait", 0.5, "How long a scan may wait for a newer pose (s).", low=0.0, high=10.0),
+    ParamSpec(
+        "max_scan_wait",
+        0.5,
+        "How long a scan waits for a newer pose (s; longer while poses sit unread).",
+        low=0.0,
+        high=10.0,
+    ),
     ParamSpec("max_waiting_scans", 100, "Scans that may wait for poses at once.", True, 1, 100000),
     ParamSpec("pose_buffer_span", 30.0, "Seconds of poses kept for matching.", True, 0.1, 3600.0),
     # Map and sensor model.

@@ -4,10 +4,10 @@ A pose source places a scan's frame in the map frame at the scan's stamp: ``Topi
 from a pose topic's base poses (a bounded, time-ordered buffer, interpolated linearly in
 position and along the shortest arc in yaw) and the laser's mounting on the base;
 ``TfPoses`` from a frame tree (frame_tree). A scan whose inputs have not all arrived
-(newer than every pose, or than a transform of its chain) waits, in a bounded queue, for up
-to ``max_scan_wait`` seconds of the caller's clock; when the wait ends the nearest pose is
-used if it lies within ``tolerance``, otherwise the scan is rejected. Stamps and clocks are
-float seconds.
+(newer than every pose, or than a transform of its chain) waits, in a bounded queue, for
+``max_scan_wait`` seconds of the caller's clock, longer while the caller is behind on
+reading its inputs; when the wait ends the nearest pose is used if it lies within
+``tolerance``, otherwise the scan is rejected. Stamps and clocks are float seconds.
 """
 
 from __future__ import annotations
@@ -248,11 +248,11 @@ class ScanSynchronizer(Generic[Item]):
         """With a value (s): a gap longer than this between two calls means the caller was
         starved (its inputs may be queued unread), so the gap does not count against the
         waiting scans' waits. None (offline): every second of the clock counts."""
-        self.input_lag = 0.0
-        """Seconds the newest pose or transform sat in its queue before the caller took it
-        (the node's, from DDS's receipt time; 0 offline). Waiting scans wait that much
-        longer: while the caller is behind on its inputs, the poses a scan waits for may
-        have arrived and be queued unread."""
+        self.inputs_behind = False
+        """Whether the caller has inputs received but not yet read (the node's
+        backlog.InputBacklog; never offline). While so, a scan whose wait has ended keeps
+        waiting, as the poses it waits for may be among them; it still leaves when
+        ``max_waiting`` newer scans push it out of the queue."""
         self._waiting: deque[_Waiting[Item]] = deque()
         self._last_call: float | None = None
 
@@ -282,7 +282,7 @@ class ScanSynchronizer(Generic[Item]):
         for waiting in self._waiting:
             if self.source.covers(waiting.stamp, waiting.frame):
                 results.append(self._match(waiting.stamp, waiting.item, waiting.frame))
-            elif now >= waiting.deadline + self.input_lag:
+            elif now >= waiting.deadline and not self.inputs_behind:
                 results.append(self._resolve_expired(waiting))
             else:
                 still.append(waiting)

@@ -56,6 +56,7 @@ from ..files.params import (
 from ..ingest.frame_tree import FrameTree
 from ..ingest.pose_sync import PoseSource, TfPoses
 from ..ingest.publication import PublishRule
+from .backlog import InputBacklog
 from .health import Health, RejectionLog
 from .node_state import StateFile
 from .qos import DIAGNOSTICS_DEPTH, MAP_QOS, POSE_QOS, SCAN_QOS, TF_QOS, TF_STATIC_QOS
@@ -76,6 +77,9 @@ POLL_PERIOD = 0.05
 STALL_AFTER = 4 * POLL_PERIOD
 """Seconds without a call into the pipeline after which the executor was starved (a loaded
 CPU, numba loading its kernels): that time does not count against waiting scans."""
+BEHIND_AFTER = POLL_PERIOD
+"""A pose or transform taken after this long in its queue (s) means the node is behind on
+its inputs (backlog.InputBacklog): waiting scans keep waiting until it has caught up."""
 RAW_MAP_STEM, FILTERED_MAP_STEM = "map_raw", "map"
 """~/save_map writes <stem>.pgm + <stem>.yaml of both maps into map_save_dir."""
 Result = TypeVar("Result")
@@ -114,6 +118,7 @@ class MrfMapperNode(Node):
             raise StartupError(str(error)) from None
         self.pipeline = pipeline_from_params(mapper, settings, self._pose_source(settings))
         self.pipeline.sync.stall_after = STALL_AFTER
+        self.backlog = InputBacklog(BEHIND_AFTER)
         self._log = RejectionLog(self.get_logger())
         self.pipeline.on_internal_error = lambda trace: self._log.internal_error("integration", trace)
         self.internal_errors: Counter[str] = Counter()  # by callback, outside scan/pose handling
@@ -178,30 +183,32 @@ class MrfMapperNode(Node):
         )
 
     def _on_pose(
-        self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry, info: Mapping[str, int | None]
+        self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry, info: Mapping[str, object]
     ) -> None:
-        self._note_input_lag(info)
-        self._consume(
-            self.pipeline.stats.poses_rejected, lambda: self.pipeline.add_pose_msg(msg, self._now())
-        )
+        def add() -> None:
+            self._taken(info)
+            self.pipeline.add_pose_msg(msg, self._now())
 
-    def _on_tf(self, msg: TFMessage, info: Mapping[str, int | None], static: bool) -> None:
-        self._note_input_lag(info)
-        self._consume(
-            self.pipeline.stats.transforms_rejected,
-            lambda: self.pipeline.add_transforms_msg(msg, self._now(), static),
-        )
+        self._consume(self.pipeline.stats.poses_rejected, add)
 
-    def _note_input_lag(self, info: Mapping[str, int | None]) -> None:
-        """How long this pose or transform message sat in its queue, from the middleware's
-        receipt time (system clock, ns) in rclpy's MessageInfo: waiting scans wait that much
-        longer (ScanSynchronizer.input_lag). A middleware that gives no receipt time: 0."""
-        received = info.get("received_timestamp") or 0
-        lag = (time.time_ns() - received) * 1e-9 if received > 0 else 0.0
-        self.pipeline.sync.input_lag = max(0.0, lag)
+    def _on_tf(self, msg: TFMessage, info: Mapping[str, object], static: bool) -> None:
+        def add() -> None:
+            self._taken(info)
+            self.pipeline.add_transforms_msg(msg, self._now(), static)
+
+        self._consume(self.pipeline.stats.transforms_rejected, add)
+
+    def _taken(self, info: Mapping[str, object]) -> None:
+        """A pose or transform message was taken (``info``: its MessageInfo)."""
+        self.backlog.taken(info, time.time_ns())
+        self.pipeline.sync.inputs_behind = self.backlog.behind
 
     def _on_poll_timer(self) -> None:
-        self._consume(self.pipeline.stats.scans_rejected, lambda: self.pipeline.poll(self._now()))
+        def poll() -> None:
+            self.pipeline.sync.inputs_behind = self.backlog.tick()
+            self.pipeline.poll(self._now())
+
+        self._consume(self.pipeline.stats.scans_rejected, poll)
 
     def _consume(self, rejected: Counter[str], action: Callable[[], None]) -> None:
         """Run a pipeline call; warn about what it rejected; an unexpected exception counts
@@ -269,6 +276,7 @@ class MrfMapperNode(Node):
             self.pipeline.stats, self.internal_errors, failed_saves, self.pipeline.paused
         )
         values = pipeline_values(self.pipeline, self.internal_errors)
+        values["input_lag_ms"] = f"{1e3 * self.backlog.lag:.1f}"  # the last pose/transform's time queued
         values |= self.state.values() if self.state else {}
         status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
         stamp = self.get_clock().now().to_msg()

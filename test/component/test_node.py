@@ -270,3 +270,29 @@ def test_pause_drops_scans_and_reset_clears_both_maps(launch: Launcher) -> None:
     send(node, harness, [run.scan_msgs()[0]], "scan")
     assert node.mapper.observed.any()
     assert not node.internal_errors
+
+
+@pytest.mark.parametrize("late", [True, False], ids=["taken 2 s after receipt", "on time"])
+def test_a_node_behind_on_its_pose_queue_keeps_a_scan_waiting_for_the_queued_pose(
+    launch: Launcher, late: bool
+) -> None:
+    """rclpy's MessageInfo says when DDS received a pose: one taken 2 s after that means
+    more are queued unread, so a scan whose wait has ended keeps waiting, and the pose
+    taken next places it. On time, the same wait ends: the scan is rejected. The callbacks
+    are called as the executor calls them (the node is not spun meanwhile)."""
+    node, _ = launch(pose_tolerance=0.01, max_scan_wait=0.05)
+    run = drive(count=2, between_poses=False)  # a scan at each pose's stamp
+    (first, second), scan = run.pose_msgs(), run.scan_msgs()[1]
+    lag_ns = 2_000_000_000 if late else 0
+    node._on_pose(first, {"received_timestamp": time.time_ns() - lag_ns})
+    node._on_scan(scan)  # newer than every pose: it waits
+    time.sleep(0.1)  # longer than max_scan_wait
+    node._on_poll_timer()
+    stats = node.pipeline.stats
+    if not late:
+        assert stats.scans_rejected == {"no_pose_within_tolerance": 1} and node.pipeline.scans_waiting == 0
+        return
+    assert node.pipeline.scans_waiting == 1 and not stats.scans_rejected
+    node._on_pose(second, {"received_timestamp": time.time_ns() - lag_ns // 2})
+    assert stats.scans_integrated == 1 and not stats.scans_rejected
+    assert node.backlog.lag == pytest.approx(1.0, abs=0.1)

@@ -55,17 +55,19 @@ def test_executable_maps_like_the_core_and_saves_on_sigterm(tmp_path: Path) -> N
             # Frameless poses and unstamped scans (both rejected) until the node hears one,
             # then the real ones, paced: best effort into the node, so none may overflow its queue.
             pose_publisher = harness.publisher(PoseStamped, "pose")
-            frameless = publish_until_heard(
-                harness, pose_publisher, PoseStamped(), diagnostics, "poses_received"
-            )
+            publish_until_heard(harness, pose_publisher, PoseStamped(), diagnostics, "poses_received")
             for msg in pose_msgs:
                 pose_publisher.publish(msg)
                 harness.spin_for(0.01)
+
+            def frameless() -> int:  # probes still under way may arrive after the first was heard
+                return diagnostics_value(diagnostics, "poses_rejected.wrong_frame") or 0
+
             harness.spin_until(
-                lambda: diagnostics_value(diagnostics, "poses_received") == len(pose_msgs) + frameless,
+                lambda: diagnostics_value(diagnostics, "poses_received") == len(pose_msgs) + frameless(),
                 "poses",
             )
-            assert diagnostics_value(diagnostics, "poses_rejected.wrong_frame") == frameless
+            assert frameless() >= 1 and diagnostics_value(diagnostics, "poses_rejected") == frameless()
             scan_publisher = harness.publisher(LaserScan, "scan")
             publish_until_heard(harness, scan_publisher, LaserScan(), diagnostics, "scans_received")
             for msg in scan_msgs:

@@ -86,10 +86,14 @@ def feed(harness: Harness, poses: list[Any], scans: list[Any]) -> None:
     diagnostics = harness.node_diagnostics()
     integrated_before = counted(diagnostics, "scans_integrated")
     pose_publisher = harness.publisher(PoseStamped, "pose")
-    frameless = publish_until_heard(harness, pose_publisher, PoseStamped(), diagnostics, "poses_received")
+    publish_until_heard(harness, pose_publisher, PoseStamped(), diagnostics, "poses_received")
     for msg in poses:  # fewer than the 1000 the node's reader keeps
         pose_publisher.publish(msg)
-    harness.spin_until(lambda: counted(diagnostics, "poses_received") == frameless + len(poses), "poses")
+
+    def frameless() -> int:  # probes still under way may arrive after the first was heard
+        return counted(diagnostics, "poses_rejected.wrong_frame")
+
+    harness.spin_until(lambda: counted(diagnostics, "poses_received") == frameless() + len(poses), "poses")
     scan_publisher = harness.publisher(LaserScan, "scan")
     publish_until_heard(harness, scan_publisher, LaserScan(), diagnostics, "scans_received")
     for msg in scans:
@@ -97,11 +101,7 @@ def feed(harness: Harness, poses: list[Any], scans: list[Any]) -> None:
         harness.spin_for(SCAN_GAP)
     expected = integrated_before + len(scans)
     harness.spin_until(lambda: counted(diagnostics, "scans_integrated") == expected, "every scan integrated")
-    assert (
-        counted(diagnostics, "poses_rejected")
-        == counted(diagnostics, "poses_rejected.wrong_frame")
-        == frameless
-    )
+    assert counted(diagnostics, "poses_rejected") == frameless() >= 1
 
 
 def run_node(

@@ -100,14 +100,19 @@ def workspace(tmp_path_factory: pytest.TempPathFactory, pytestconfig: pytest.Con
     """The README's workspace build, in a shell with nothing of ROS set up but the venv's
     setup.bash: this package and interfaces/tf2_msgs, built and installed into a temporary
     install base emptied first. colcon must not warn (its AMENT_PREFIX_PATH check included).
-    The workspace's build/ and install/ live in pytest's cache folder, and build/ is kept
-    between runs as a workspace keeps it: the first build compiles tf2_msgs (25 s), a later
-    one is incremental (5 s; CMake installs into the prefix it was configured with, so the
-    install base keeps its path). A fresh clone (CI) builds from nothing."""
+    The workspace's build/ and install/ live in pytest's cache folder (a temporary one
+    without it), and tf2_msgs' CMake build is kept between runs as a workspace keeps it:
+    the first build compiles tf2_msgs (25 s), a later one is incremental (5 s; CMake
+    installs into the prefix it was configured with, so the install base keeps its path).
+    This package is built anew each time (setuptools' build/lib keeps deleted modules). A
+    fresh clone (CI) builds everything from nothing."""
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
     assert colcon, "colcon is installed by the set-up"
-    work, bases = tmp_path_factory.mktemp("colcon"), pytestconfig.cache.mkdir("colcon_workspace")
-    shutil.rmtree(bases / "install", ignore_errors=True)
+    work = tmp_path_factory.mktemp("colcon")
+    cache = getattr(pytestconfig, "cache", None)  # none with -p no:cacheprovider
+    bases = cache.mkdir("colcon_workspace") if cache is not None else work
+    for stale in (bases / "install", bases / "build" / PACKAGE):
+        shutil.rmtree(stale, ignore_errors=True)
     command = (
         f'source "{sys.prefix}/setup.bash" && "{colcon}" --log-base "{work}/log" build'
         f' --base-paths . interfaces --build-base "{bases}/build" --install-base "{bases}/install"'

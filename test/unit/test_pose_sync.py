@@ -256,20 +256,22 @@ def test_a_clock_jump_back_restarts_the_buffer_instead_of_starving_it():
     assert len(buffer) == 12
 
 
-def test_a_caller_behind_on_its_poses_waits_as_long_as_they_sat_queued():
-    """input_lag (the node's: how long the newest pose sat in its queue) moves every
-    waiting scan's end on by that much: the scan waits for the poses queued behind it,
-    and once the caller has caught up (lag back near 0) a scan with no pose still ends."""
-    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=0.5)
+def test_a_caller_behind_on_its_inputs_keeps_ended_waits_open():
+    """inputs_behind (the node's: poses received but not yet read) keeps a scan whose wait
+    has ended waiting, for the poses queued behind it; once the caller has caught up, a
+    scan that gets no pose ends at its deadline; a full queue still pushes the oldest out."""
+    sync = synchronizer(pose_tolerance=0.1, max_scan_wait=0.5, max_waiting=3)
     add_pose(sync, 1.0, Pose2D(0, 0, 0), now=1.0)
     assert sync.add_scan(1.5, "queued behind", now=1.5) == []  # its wait ends at 2.0
-    sync.input_lag = 0.8  # the pose just taken was received 0.8 s ago
-    assert add_pose(sync, 1.1, Pose2D(0.1, 0, 0), now=2.2) == [] and sync.waiting == 1
-    assert sync.poll(now=2.79) == [] and sync.waiting == 1
-    (result,) = add_pose(sync, 1.55, Pose2D(1, 0, 0), now=2.79)
+    sync.inputs_behind = True
+    assert add_pose(sync, 1.1, Pose2D(0.1, 0, 0), now=2.2) == [] and sync.poll(now=5.0) == []
+    (result,) = add_pose(sync, 1.55, Pose2D(1, 0, 0), now=5.0)
     assert isinstance(result, Matched) and result.item == "queued behind"
-    sync.input_lag = 0.001  # caught up: a scan no pose comes for ends on time
-    sync.add_scan(2.5, "no pose", now=2.8)
-    assert sync.poll(now=3.29) == []
-    (ended,) = sync.poll(now=3.302)
-    assert isinstance(ended, Unmatched) and ended.reason == Reason.NO_POSE
+    for k in range(4):  # still behind: the fourth scan pushes the first out
+        results = sync.add_scan(2.0 + k, f"scan {k}", now=5.0 + k)
+    (pushed,) = results
+    assert pushed.item == "scan 0" and pushed.reason == Reason.QUEUE_FULL and sync.waiting == 3
+    sync.inputs_behind = False  # caught up: the ended waits end
+    ended = sync.poll(now=8.0)  # scan k waited until 5.5 + k
+    assert [r.item for r in ended] == ["scan 1", "scan 2"] and {r.reason for r in ended} == {Reason.NO_POSE}
+    assert sync.poll(now=8.49) == [] and [r.item for r in sync.poll(now=8.5)] == ["scan 3"]
