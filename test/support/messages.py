@@ -17,10 +17,16 @@ def stamp_fields(stamp_ns: int) -> tuple[int, int]:
     return max(-(2**31), min(INT32_MAX, sec)), nanosec
 
 
+def seconds_fields(t: float) -> tuple[int, int]:
+    """(sec, nanosec) of ``t`` seconds, rounded to the nanosecond."""
+    sec = math.floor(t)
+    return sec, round((t - sec) * 1e9)
+
+
 def stamp(t: float) -> SimpleNamespace:
     """The stamp of ``t`` seconds (rounded to the nanosecond)."""
-    sec = math.floor(t)
-    return SimpleNamespace(sec=sec, nanosec=round((t - sec) * 1e9))
+    sec, nanosec = seconds_fields(t)
+    return SimpleNamespace(sec=sec, nanosec=nanosec)
 
 
 def stamp_ns(stamp_ns: int) -> SimpleNamespace:

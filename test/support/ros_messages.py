@@ -23,13 +23,13 @@ from std_msgs.msg import Header
 
 from mrf_occupancy_ros.core.scan import LaserScan as CoreScan
 from mrf_occupancy_ros.core.scan import Pose2D
-from support.messages import stamp_fields
+from support.messages import seconds_fields, stamp_fields
 
 
 def time_msg(seconds: float) -> Time:
     """builtin_interfaces/Time of ``seconds`` (rounded to the nanosecond)."""
-    whole = math.floor(seconds)
-    return Time(sec=whole, nanosec=round((seconds - whole) * 1e9))
+    sec, nanosec = seconds_fields(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def time_from_ns(stamp_ns: int) -> Time:
