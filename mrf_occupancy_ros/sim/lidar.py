@@ -65,6 +65,19 @@ OFFICE_LIDAR = Lidar(
 """A typical 360-beam, 12 m indoor lidar: 1.5 cm range noise, 1 % spurious short returns
 (dust, glass, crosstalk) and 2 % dropouts (dark or specular surfaces)."""
 
+ROOM_LIDAR = Lidar(
+    angle_min=-3.0 * math.pi / 4,
+    angle_increment=math.pi / 720,
+    count=1081,
+    range_min=0.06,
+    range_max=20.0,
+    noise_std=0.015,
+    spurious_rate=0.005,
+    dropout_rate=0.01,
+)
+"""A 270 degree, 1081-beam (0.25 degree), 20 m lidar of the Hokuyo UST-20LX kind, for the
+changing worlds: 1.5 cm range noise, 0.5 % spurious short returns and 1 % dropouts."""
+
 
 def true_ranges(lidar: Lidar, world: World, x: float, y: float, yaw: float) -> np.ndarray:
     """Noise-free ranges (m) of every beam from the laser pose; +inf beyond range_max."""

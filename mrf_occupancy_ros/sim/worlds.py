@@ -3,8 +3,9 @@
 A World is a boolean occupancy grid (rows = +y, cols = +x, row 0 = lowest y) with its
 cell size and the map-frame position of cell [0, 0]'s lower-left corner, an integer
 multiple of the cell size so the mapper's lattice and the world's coincide. A Trajectory
-is the robot base's planar path, sampled densely at constant speed along a smoothed
-polyline, with the heading along the path; ``pose_at`` interpolates it at any time.
+is the robot base's planar path, sampled densely: at constant speed along a smoothed
+polyline (``smooth_path``, heading along the path), or pacing a line back and forth with
+turns in place (``pacing``); ``pose_at`` interpolates it at any time.
 
 - ``corridor``: the paper's Fig. 4 at cell scale (0.1 m cells): a corridor seven cells
   wide with an open door into a shallow room, driven straight from left to right.
@@ -16,6 +17,7 @@ polyline, with the heading along the path; ``pose_at`` interpolates it at any ti
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -69,7 +71,36 @@ def smooth_path(waypoints: list[tuple[float, float]], speed: float, step: float 
     return Trajectory(samples / speed, x, y, np.unwrap(heading))
 
 
-class _Canvas:
+def pacing(
+    a: tuple[float, float], b: tuple[float, float], duration: float, speed: float, turn_rate: float,
+    dt: float = 0.01,
+) -> Trajectory:  # fmt: skip
+    """Back and forth between ``a`` and ``b`` (m) for ``duration`` s: legs at ``speed`` m/s,
+    turns in place at ``turn_rate`` rad/s at each end, always through the heading to the
+    right of a -> b (so the yaw stays within [heading - pi, heading]). Sampled every ``dt`` s
+    and at every corner (so ``pose_at`` is exact) from the phase within one back-and-forth
+    period: any duration costs only its samples."""
+    start, end = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    length = float(np.hypot(*(end - start)))
+    direction = (end - start) / length
+    leg, turn = length / speed, math.pi / turn_rate
+    period = 2.0 * (leg + turn)
+    laps = period * np.arange(math.ceil(duration / period))
+    corners = (laps[:, None] + np.array([leg, leg + turn, 2.0 * leg + turn, period])).ravel()
+    times = np.unique(np.concatenate([np.arange(0.0, duration, dt), corners[corners < duration], [duration]]))
+    phase = times % period
+    out = np.clip(phase, 0.0, leg)
+    back = np.clip(phase - leg - turn, 0.0, leg)
+    turned = np.clip(phase - leg, 0.0, turn) - np.clip(phase - 2.0 * leg - turn, 0.0, turn)
+    travelled = speed * (out - back)
+    heading = math.atan2(direction[1], direction[0])
+    return Trajectory(
+        times, start[0] + travelled * direction[0], start[1] + travelled * direction[1],
+        heading - turn_rate * turned,
+    )  # fmt: skip
+
+
+class Canvas:
     """Paints rectangles and discs, given in metres, into a boolean grid."""
 
     def __init__(self, width: float, height: float, resolution: float):
@@ -95,7 +126,7 @@ class _Canvas:
 def corridor() -> tuple[World, Trajectory]:
     """Fig. 4 of the paper: corridor, open door, robot driving left to right (0.1 m cells)."""
     cell = 0.1
-    canvas = _Canvas(104 * cell, 18 * cell, cell)
+    canvas = Canvas(104 * cell, 18 * cell, cell)
     canvas.box(0.1, 0.2, 10.3, 1.1)  # wall band around the corridor
     canvas.box(0.2, 0.3, 10.2, 1.0, False)  # corridor: rows 3..9, cols 2..101
     canvas.box(3.9, 1.0, 5.9, 1.6)  # room walls
@@ -110,7 +141,7 @@ OUTER, INNER = 0.10, 0.05  # wall thickness (m): two cells, one cell
 CORRIDOR_Y = (4.4, 5.6)  # corridor walls' outer faces; its free width is 1.0 m
 
 
-def _office_walls(canvas: _Canvas) -> None:
+def _office_walls(canvas: Canvas) -> None:
     w, h = OFFICE_WIDTH, OFFICE_HEIGHT
     low, high = CORRIDOR_Y
     canvas.box(0.0, 0.0, w, h)
@@ -127,7 +158,7 @@ def _office_walls(canvas: _Canvas) -> None:
         canvas.box(x, low, x + 0.9, low + OUTER, False)
 
 
-def _office_furniture(canvas: _Canvas) -> None:
+def _office_furniture(canvas: Canvas) -> None:
     box, disc = canvas.box, canvas.disc
     box(0.5, 8.7, 1.9, 9.4)  # room A (north-west): two desks and a cabinet
     box(2.3, 8.7, 3.7, 9.4)
@@ -152,7 +183,7 @@ def _office_furniture(canvas: _Canvas) -> None:
 
 def office() -> tuple[World, Trajectory]:
     """A realistic floor at 0.05 m cells and a 0.5 m/s tour of it."""
-    canvas = _Canvas(OFFICE_WIDTH, OFFICE_HEIGHT, 0.05)
+    canvas = Canvas(OFFICE_WIDTH, OFFICE_HEIGHT, 0.05)
     _office_walls(canvas)
     _office_furniture(canvas)
     world = World("office", canvas.occupied, 0.05, (0.0, 0.0))
