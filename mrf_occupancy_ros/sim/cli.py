@@ -2,10 +2,18 @@
 
     mrf_sim WORLD OUT [--storage mcap|sqlite3] [--seed N] [--pose-type pose|odom|tf]
             [--scan-topic T] [--laser-mount X Y YAW] [--clock-offset S] [--ros1] [--no-localiser]
+            [--duration S] [--change-time S]
+
+Worlds: ``corridor`` and ``office`` (worlds.py) never change; ``changing_room`` changes at
+``--change-time`` (default: the middle of its ``--duration``), and people walk through
+``people_corridor`` (changes.py). Scans are measured in the world as it is at their time,
+people included.
 
 Topics: the scan topic (``/scan``; sensor_msgs/LaserScan, frame ``laser``, mounted on the
 base at X, Y, YAW: the base origin by default), ``/ground_truth`` (nav_msgs/OccupancyGrid
-of the world in ``map``, once, offered transient_local) and the poses:
+of the world in ``map``, offered transient_local: once before the first scan, and again at
+each time the world changes, as it is from then on; people are not ground truth, a
+planner's map should not hold them) and the poses:
 
 - ``pose``: ``/pose``, geometry_msgs/PoseStamped of the base in ``map``;
 - ``odom``: ``/odom``, nav_msgs/Odometry of the base in ``map`` (child ``base_link``);
@@ -38,7 +46,8 @@ from ..bags.writer import OFFERED_SENSOR, BagWriter
 from ..core.scan import Pose2D
 from ..errors import BagError
 from ..evaluation.truth import World
-from .lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, Lidar, measure
+from .changes import ChangingWorld, changing_room, people_corridor
+from .lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, ROOM_LIDAR, Lidar, measure
 from .worlds import Trajectory, corridor, office
 
 START_NS = 1_700_000_000 * 1_000_000_000
@@ -51,6 +60,8 @@ DRIFT = (0.02, -0.01, 0.004)
 """Odometry drift of the ``tf`` shape: metres, metres, radians per second of driving."""
 LOCALISER_RATE = 10.0
 """Hz of the ``map -> odom`` correction of the ``tf`` shape."""
+ROOM_DURATION, PEOPLE_DURATION = 120.0, 60.0
+"""Default seconds of the changing_room and people_corridor trajectories."""
 
 
 @dataclass(frozen=True)
@@ -82,17 +93,45 @@ class Shape:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A world, its trajectory's sensor and the message rates (Hz)."""
+    """A world builder, its trajectory's sensor and the message rates (Hz); ``options``
+    are the keyword arguments ``build`` takes (``duration``, ``change_time``: seconds)."""
 
-    build: Callable[[], tuple[World, Trajectory]]
+    build: Callable[..., tuple[ChangingWorld, Trajectory]]
     lidar: Lidar
     scan_rate: float
     pose_rate: float
+    options: tuple[str, ...] = ()
+
+
+def _unchanging(
+    build: Callable[[], tuple[World, Trajectory]],
+) -> Callable[[], tuple[ChangingWorld, Trajectory]]:
+    """The builder of a world that never changes, as a ChangingWorld's."""
+
+    def built() -> tuple[ChangingWorld, Trajectory]:
+        world, trajectory = build()
+        return ChangingWorld(world, ()), trajectory
+
+    return built
+
+
+def _changing_room(
+    duration: float = ROOM_DURATION, change_time: float | None = None
+) -> tuple[ChangingWorld, Trajectory]:
+    """changes.changing_room, by default changing in the middle of the trajectory."""
+    return changing_room(duration / 2.0 if change_time is None else change_time, duration)
+
+
+def _people_corridor(duration: float = PEOPLE_DURATION) -> tuple[ChangingWorld, Trajectory]:
+    """changes.people_corridor with its default walkers."""
+    return people_corridor(duration)
 
 
 SCENARIOS = {
-    "corridor": Scenario(corridor, CORRIDOR_LIDAR, scan_rate=5.0, pose_rate=20.0),
-    "office": Scenario(office, OFFICE_LIDAR, scan_rate=10.0, pose_rate=30.0),
+    "corridor": Scenario(_unchanging(corridor), CORRIDOR_LIDAR, scan_rate=5.0, pose_rate=20.0),
+    "office": Scenario(_unchanging(office), OFFICE_LIDAR, scan_rate=10.0, pose_rate=30.0),
+    "changing_room": Scenario(_changing_room, ROOM_LIDAR, 10.0, 30.0, ("duration", "change_time")),
+    "people_corridor": Scenario(_people_corridor, ROOM_LIDAR, 10.0, 30.0, ("duration",)),
 }
 
 
@@ -135,22 +174,37 @@ def _inverse(x: float, y: float, yaw: float) -> tuple[float, float, float]:
 
 def simulate(
     world_name: str, out: str | Path, storage: str = "mcap", seed: int = 1, pose_type: str = "pose",
-    shape: Shape | None = None,
+    shape: Shape | None = None, duration: float | None = None, change_time: float | None = None,
 ) -> SimulationResult:  # fmt: skip
     """Write the bag of ``world_name`` to ``out`` (a new rosbag2 directory, or with
-    ``shape.ros1`` a ROS 1 .bag file); raises BagError."""
+    ``shape.ros1`` a ROS 1 .bag file); ``duration`` and ``change_time`` (s) are for the
+    worlds whose Scenario.options name them (None: their defaults); raises BagError."""
     shape = shape or Shape(pose_type=pose_type)
     if shape.pose_type not in POSE_KINDS:
         raise BagError(f"pose type must be one of {', '.join(POSE_KINDS)}, got {shape.pose_type!r}")
+    scenario = SCENARIOS[world_name]
+    given = {
+        name: value
+        for name, value in (("duration", duration), ("change_time", change_time))
+        if value is not None
+    }
+    refused = [name for name in given if name not in scenario.options]
+    if refused:
+        raise BagError(f"{world_name} takes no --{refused[0].replace('_', '-')}")
+    try:
+        world, trajectory = scenario.build(**given)
+    except ValueError as error:
+        raise BagError(f"{world_name}: {error}") from None
     out = Path(out)
+    run = _Run(world_name, scenario, world, trajectory, storage, seed, shape)
     if not shape.ros1:
-        return _simulate(world_name, out, storage, seed, shape)
+        return _simulate(run, out)
     from rosbags.convert.converter import ConverterError, convert  # a slow import, for ROS 1 only
 
     staging = out.with_name(f".{out.name}.rosbag2")
     shutil.rmtree(staging, ignore_errors=True)
     try:
-        result = _simulate(world_name, staging, storage, seed, shape)
+        result = _simulate(run, staging)
         convert([staging], out, "mcap", 9, None, "file", None, None, [], [], [], [])
     except ConverterError as error:
         out.unlink(missing_ok=True)
@@ -160,10 +214,29 @@ def simulate(
     return SimulationResult(out, result.scans, result.poses, result.duration)
 
 
-def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape) -> SimulationResult:
-    scenario = SCENARIOS[world_name]
-    world, trajectory = scenario.build()
-    rng = np.random.default_rng(seed)
+@dataclass(frozen=True)
+class _Run:
+    """What one simulate call records."""
+
+    world_name: str
+    scenario: Scenario
+    world: ChangingWorld
+    trajectory: Trajectory
+    storage: str
+    seed: int
+    shape: Shape
+
+    def label(self) -> str:
+        """The bag's ``mrf_sim`` custom data: Shape.label, then the scenario's options."""
+        times = self.world.change_times()
+        settings = {"duration": self.trajectory.duration, "change_time": min(times, default=0.0)}
+        options = (f"{name}={settings[name]:g}" for name in self.scenario.options)
+        return " ".join([self.shape.label(self.world_name, self.seed), *options])
+
+
+def _simulate(run: _Run, out: Path) -> SimulationResult:
+    scenario, world, trajectory, shape = run.scenario, run.world, run.trajectory, run.shape
+    rng = np.random.default_rng(run.seed)
     scan_times, pose_times = event_times(scenario, trajectory.duration, rng)
     pose_x, pose_y, pose_yaw = trajectory.pose_at(pose_times)
     speed, yaw_rate = trajectory.velocity_at(pose_times)
@@ -178,12 +251,14 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
             if shape.pose_type == "tf" and shape.localiser
             else []
         )
+        + [(t, 3, i) for i, t in enumerate(world.change_times())]
     )
     lidar = scenario.lidar
     robot_clock = round(shape.clock_offset * NS)
-    with BagWriter(out, storage, custom_data={"mrf_sim": shape.label(world_name, seed)}) as bag:
+    with BagWriter(out, run.storage, custom_data={"mrf_sim": run.label()}) as bag:
         truth_ns = START_NS - int(2 * LEAD_TIME * NS)
-        bag.write_grid("/ground_truth", truth_ns, "map", world.values(), world.resolution, world.origin)
+        initial = world.base
+        bag.write_grid("/ground_truth", truth_ns, "map", initial.values(), initial.resolution, initial.origin)
         if shape.pose_type == "tf":
             mount = planar_transform(truth_ns + robot_clock, "base_link", lidar.frame_id, *shape.laser_mount)
             bag.write_transforms(TF_STATIC_TOPIC, truth_ns, [mount])
@@ -193,7 +268,7 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
             if kind == 1:
                 base = (scan_x[i], scan_y[i], scan_yaw[i])
                 laser = _compose(base, shape.laser_mount) if mounted else base
-                ranges = measure(lidar, world, *laser, rng)
+                ranges = measure(lidar, world.at(t), *laser, rng)
                 geometry = {
                     "angle_min": lidar.angle_min,
                     "angle_increment": lidar.angle_increment,
@@ -206,6 +281,9 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
             elif kind == 2:
                 correction = _inverse(*(float(v) for v in drift(np.array(t))))
                 bag.write_transforms(TF_TOPIC, log_ns, [planar_transform(log_ns, "map", "odom", *correction)])
+            elif kind == 3:
+                truth = world.static_at(t)
+                bag.write_grid("/ground_truth", log_ns, "map", truth.values(), truth.resolution, truth.origin)
             elif shape.pose_type == "tf":
                 odom = _compose(
                     tuple(float(v) for v in drift(np.array(t))), (pose_x[i], pose_y[i], pose_yaw[i])
@@ -251,6 +329,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
     parser.add_argument("--no-localiser", action="store_true", help="tf: no map -> odom (odometry only)")
+    parser.add_argument(
+        "--duration", type=float, metavar="S",
+        help=f"changing_room, people_corridor: seconds to drive ({ROOM_DURATION:g}, {PEOPLE_DURATION:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--change-time", type=float, metavar="S", help="changing_room: when it changes (s; the middle)"
+    )
     args = parser.parse_args(argv)
     if args.out.exists():
         print(f"mrf_sim: {args.out} exists already; not overwriting", file=sys.stderr)
@@ -264,7 +349,10 @@ def main(argv: list[str] | None = None) -> int:
         not args.no_localiser,
     )
     try:
-        result = simulate(args.world, args.out, args.storage, args.seed, shape=shape)
+        result = simulate(
+            args.world, args.out, args.storage, args.seed, shape=shape, duration=args.duration,
+            change_time=args.change_time,
+        )  # fmt: skip
     except BagError as error:
         print(f"mrf_sim: {error}", file=sys.stderr)
         return 2

@@ -16,12 +16,15 @@ from mrf_occupancy_ros.bags.reader import BagReader, read_messages
 from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.evaluation.truth import cast_rays
 from mrf_occupancy_ros.ingest.messages import header_stamp
-from mrf_occupancy_ros.sim.cli import SCENARIOS, main, simulate
-from mrf_occupancy_ros.sim.lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, measure, true_ranges
+from mrf_occupancy_ros.sim.changes import changing_room
+from mrf_occupancy_ros.sim.cli import LEAD_TIME, NS, START_NS, main, simulate
+from mrf_occupancy_ros.sim.lidar import CORRIDOR_LIDAR, OFFICE_LIDAR, ROOM_LIDAR, measure, true_ranges
 from mrf_occupancy_ros.sim.worlds import corridor, minimum_clearance, office
 from support.paths import BAGS
 
 MAX_BUNDLED_BYTES = 2 * 1024 * 1024
+BUNDLED = ("corridor", "office")
+"""The worlds of the bundled bags (bags/)."""
 
 
 def test_corridor_is_the_papers_fig_4_at_cell_scale():
@@ -184,7 +187,7 @@ def assert_same_message(mine: object, theirs: object, flips: list[int]) -> None:
             assert value == other, name
 
 
-@pytest.mark.parametrize("world", sorted(SCENARIOS))
+@pytest.mark.parametrize("world", BUNDLED)
 def test_bundled_bags_are_what_mrf_sim_makes(tmp_path, world):
     """Regenerated on this machine, the bundled bag's messages come back: the same topics,
     log times, stamps and frames, floats to within a CPU's last bits."""
@@ -231,3 +234,57 @@ def test_cli_writes_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
         check=False,
     )
     assert run.returncode == 2 and "invalid choice" in run.stderr
+
+
+def test_changing_room_truth_changes_at_the_change_time_and_the_scans_see_the_door_close(tmp_path, capsys):
+    out = tmp_path / "room"
+    assert main(["changing_room", str(out), "--duration", "6", "--change-time", "3"]) == 0
+    assert "60 scans" in capsys.readouterr().out
+    messages = list(read_messages(out, ["/ground_truth", "/scan"]))
+    truths = [m.message for m in messages if m.topic == "/ground_truth"]
+    times = [m.log_time_ns for m in messages if m.topic == "/ground_truth"]
+    assert times == [START_NS - round(2 * LEAD_TIME * NS), START_NS + 3 * NS]
+    assert [header_stamp(truth) for truth in truths] == [t * 1e-9 for t in times]
+    lattices = [
+        (m.header.frame_id, m.info.resolution, m.info.width, m.info.height, m.info.origin.position.x)
+        for m in truths
+    ]
+    assert lattices == 2 * [("map", np.float32(0.05), 240, 160, 0.0)]
+    world, trajectory = changing_room(3.0, 6.0)
+    before, after = (grid_values(truth) == 100 for truth in truths)
+    opened, closed = world.static_at(0.0), world.static_at(3.0)
+    np.testing.assert_array_equal(before, opened.occupied)
+    np.testing.assert_array_equal(after, closed.occupied)
+    changed = np.logical_or.reduce([change.mask for change in world.changes])
+    np.testing.assert_array_equal(before != after, changed)  # exactly the changed cells
+    assert np.count_nonzero(changed) == 36 + 144 + 240 + 240  # door, box, cabinet from, cabinet to
+    door = next(change.mask for change in world.changes if change.label == "door_closed")
+    scans = [m for m in messages if m.topic == "/scan" and abs(m.log_time_ns - START_NS - 3 * NS) < NS]
+    assert len(scans) == 20
+    errors, longer = {False: [], True: []}, {False: [], True: []}  # by "after the change"
+    for m in scans:
+        t = (m.log_time_ns - START_NS) / NS
+        x, y, yaw = (float(v) for v in trajectory.pose_at(np.array(t)))
+        hits = cast_rays(closed, x, y, yaw + ROOM_LIDAR.angles, ROOM_LIDAR.range_max)
+        first = hits.first_hit
+        through = (first >= 0) & door[hits.cells.y[first], hits.cells.x[first]]  # the doorway's beams
+        assert 40 <= through.sum() <= 130  # a 0.9 m doorway about 2 m to the side
+        shut = true_ranges(ROOM_LIDAR, closed, x, y, yaw)[through]
+        expected = true_ranges(ROOM_LIDAR, closed if t >= 3.0 else opened, x, y, yaw)[through]
+        errors[t >= 3.0].append(m.message.ranges[through] - expected)
+        longer[t >= 3.0].append(m.message.ranges[through] - shut)
+    for after_change in (False, True):  # measured in the world of their time: noise, 1.5 % outliers
+        assert np.mean(np.abs(np.concatenate(errors[after_change])) < 0.05) > 0.97
+    assert np.mean(np.concatenate(longer[False]) > 1.5) > 0.9  # open: on to the far room's wall
+    assert np.mean(np.abs(np.concatenate(longer[True])) < 0.05) > 0.97  # shut: the door
+
+
+def test_world_options_are_refused_where_they_make_no_sense(tmp_path, capsys):
+    assert main(["office", str(tmp_path / "o"), "--duration", "5"]) == 2
+    assert capsys.readouterr().err.strip() == "mrf_sim: office takes no --duration"
+    assert main(["people_corridor", str(tmp_path / "p"), "--change-time", "5"]) == 2
+    assert capsys.readouterr().err.strip() == "mrf_sim: people_corridor takes no --change-time"
+    assert main(["changing_room", str(tmp_path / "r"), "--duration", "10", "--change-time", "10"]) == 2
+    message = "mrf_sim: changing_room: the change time must lie within the trajectory (0 < S < 10 s)"
+    assert capsys.readouterr().err.strip() == message
+    assert not any(tmp_path.iterdir())
