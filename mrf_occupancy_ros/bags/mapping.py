@@ -189,7 +189,7 @@ def map_bag(
                 if pose_shift:
                     _retime(message.message.header, pose_shift)
                 pipeline.add_pose_msg(message.message, now)
-            elif run.truth is None:
+            else:  # the truth topic: its last message is the world as the bag ends
                 info = message.message.info
                 origin = (info.origin.position.x, info.origin.position.y)
                 run.truth = truth_from_grid(grid_values(message.message), info.resolution, origin)

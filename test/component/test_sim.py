@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import subprocess
 import sys
@@ -12,9 +13,12 @@ import numpy as np
 import pytest
 import yaml
 
+from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.reader import BagReader, read_messages
 from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.evaluation.truth import cast_rays
+from mrf_occupancy_ros.files.params import defaults
 from mrf_occupancy_ros.ingest.messages import header_stamp
 from mrf_occupancy_ros.sim.changes import changing_room
 from mrf_occupancy_ros.sim.cli import LEAD_TIME, NS, START_NS, main, simulate
@@ -236,11 +240,17 @@ def test_cli_writes_a_bag_and_refuses_to_overwrite(tmp_path, capsys):
     assert run.returncode == 2 and "invalid choice" in run.stderr
 
 
-def test_changing_room_truth_changes_at_the_change_time_and_the_scans_see_the_door_close(tmp_path, capsys):
-    out = tmp_path / "room"
+@pytest.fixture(scope="module")
+def room_bag(tmp_path_factory) -> Path:
+    """mrf_sim changing_room for 6 s, changing at 3 s."""
+    out = tmp_path_factory.mktemp("sim") / "room"
     assert main(["changing_room", str(out), "--duration", "6", "--change-time", "3"]) == 0
-    assert "60 scans" in capsys.readouterr().out
-    messages = list(read_messages(out, ["/ground_truth", "/scan"]))
+    return out
+
+
+def test_changing_room_truth_changes_at_the_change_time_and_the_scans_see_the_door_close(room_bag):
+    messages = list(read_messages(room_bag, ["/ground_truth", "/scan"]))
+    assert sum(m.topic == "/scan" for m in messages) == 60
     truths = [m.message for m in messages if m.topic == "/ground_truth"]
     times = [m.log_time_ns for m in messages if m.topic == "/ground_truth"]
     assert times == [START_NS - round(2 * LEAD_TIME * NS), START_NS + 3 * NS]
@@ -277,6 +287,14 @@ def test_changing_room_truth_changes_at_the_change_time_and_the_scans_see_the_do
         assert np.mean(np.abs(np.concatenate(errors[after_change])) < 0.05) > 0.97
     assert np.mean(np.concatenate(longer[False]) > 1.5) > 0.9  # open: on to the far room's wall
     assert np.mean(np.abs(np.concatenate(longer[True])) < 0.05) > 0.97  # shut: the door
+
+
+def test_mrf_replay_scores_against_the_truth_as_the_bag_ends(room_bag):
+    plan = dataclasses.replace(plan_bag(room_bag), scan_topics=())  # the truth is all we look at
+    truth = map_bags([plan], defaults()).truth
+    world, _ = changing_room(3.0, 6.0)
+    assert truth is not None and truth.origin == (0.0, 0.0) and truth.resolution == 0.05
+    np.testing.assert_array_equal(truth.occupied, world.static_at(3.0).occupied)
 
 
 def test_world_options_are_refused_where_they_make_no_sense(tmp_path, capsys):
