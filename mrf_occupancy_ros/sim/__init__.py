@@ -1,3 +1,3 @@
-"""A simulator for tests and bundled bags: worlds, lidar (ray casting against a world) and
-cli (mrf_sim, which writes a bag).
+"""A simulator for tests and bundled bags: worlds, changes (worlds that change, people),
+lidar (ray casting against a world) and cli (mrf_sim, which writes a bag).
 """
