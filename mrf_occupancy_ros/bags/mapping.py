@@ -5,12 +5,14 @@ its transforms, go through ScanPipeline with the bag's clock (log time plus the 
 clock offset) as the clock, exactly as the node handles live messages with its own.
 Transforms valid at any time are fed first; transforms and poses recorded on another
 clock get their stamps shifted as planned. Every bag gets its own synchroniser, so poses
-of one recording never pair with scans of another. Without clamping, every bag is mapped
+of one recording never pair with scans of another. With an additive configuration (no
+clamping, no change detection: MapperConfig.additive), every bag is mapped
 into a mapper of its own and the maps are summed (L = sum L_k and F = sum F_k, since both
 the log-odds update and the filter are additive), in bag order, so mapping bags in
 parallel on Dask workers (cluster.py: ``jobs`` > 1 on a local cluster, or a running
 ``scheduler``) gives bit-for-bit the same result as mapping them one after another.
-With clamping the sum is not additive and the bags are mapped in order into one mapper.
+Otherwise the sum is not the map of all the scans, and the bags are mapped in order into
+one mapper.
 maps.mcap is written by map_timeline.MapTimeline.
 """
 
@@ -277,9 +279,10 @@ def _map_bags(
     if len(frames) > 1:
         notes.append(f"the bags are mapped in different fixed frames ({', '.join(frames)}), summed as one")
     wanted = scheduler is not None or (jobs > 1 and len(plans) > 1)
-    if config.clamp and wanted and len(plans) > 1:
-        notes.append("clamping is on, so the maps of the bags do not add up: mapped in order in one process")
-    parallel = wanted and not (config.clamp and len(plans) > 1)
+    order = "clamping is on" if config.clamp else "change detection is on (change_scans)"
+    if not config.additive and wanted and len(plans) > 1:
+        notes.append(f"{order}, so the maps of the bags do not add up: mapped in order in one process")
+    parallel = wanted and not (not config.additive and len(plans) > 1)
     runs: list[BagRun] = []
     if parallel:
         from .cluster import map_on_cluster  # imports dask: only here, never for --jobs 1
@@ -298,7 +301,7 @@ def _map_bags(
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
             timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
-        shared = TrackedMapper(config, track, holdout_every) if config.clamp else None
+        shared = None if config.additive else TrackedMapper(config, track, holdout_every)
         combined = None
         for index, plan in enumerate(plans):
             mapper = shared or TrackedMapper(config, track, holdout_every)
@@ -318,7 +321,7 @@ def _map_bags(
         if len(plans) == 1:
             combine = "one bag"
         elif shared is not None:
-            combine = "bags mapped in order into one mapper (clamping is on)"
+            combine = f"bags mapped in order into one mapper ({order})"
         else:
             combine = f"sum of {len(plans)} per-bag maps"
     timeline_messages = timeline.count if timeline is not None else 0

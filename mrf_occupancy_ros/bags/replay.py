@@ -125,7 +125,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )  # fmt: skip
     parser.add_argument(
         "--jobs", type=int, default=1,
-        help="map bags in parallel on a local Dask cluster of N worker processes (no clamping)",
+        help="map bags in parallel on N local Dask worker processes (no clamping, change_scans 0)",
     )  # fmt: skip
     parser.add_argument(
         "--scheduler", metavar="ADDRESS",

@@ -3,8 +3,10 @@ configuration change. This is the only module that writes the layers (mapper.LAY
 
 For the cells c of a ScanCells with update D:
 
-1. L[c] += D[c] (with clamping, L[c] = clip(L[c] + D[c]) and the change actually made is
-   what is filtered: ``clamped_sum``), observed[c] = True, raw_values[c] refreshed;
+1. L[c] += D[c] (with change detection, a cell whose last N observations all contradicted
+   L forgets its past: L[c] = N * D[c]; with clamping, L[c] = clip(...); either way the
+   change actually made is what is filtered: ``changed_sum``), observed[c] = True,
+   raw_values[c] refreshed;
 2. every cell t within the kernel radius of a scan cell gets F[t] += float32(S[t]) with
    S[t] = sum over taps (a, b) in C order of v_n[a, b] * D_applied[t + (a - r, b - r)]
    in float64 (a correlation, like filtering.filter_update), filtered_known[t] = True and
@@ -24,6 +26,7 @@ dilated by the rule's value radius.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import ModuleType
@@ -42,8 +45,12 @@ COMPILED_FILTER_MODES = frozenset({FilterMode.LINEAR, FilterMode.GATED, FilterMo
 """The filter modes the compiled kernels implement (the edge mode's values by
 compiled.edge_values); a rule of any other mode is applied by the numpy reference,
 whatever the engine."""
-FLAT_LAYERS = ("raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values")
+FLAT_LAYERS = (
+    "raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values", "contradictions",
+)  # fmt: skip
 """The layers compiled.apply_cells updates, in its argument order."""
+NEAR_HIT_CELLS = 1
+"""A miss within this many cells of one of the scan's hits never counts as a removal."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
 
 
@@ -56,6 +63,7 @@ class UpdateRule:
     kernel: np.ndarray  # float64 v_n, odd square
     filter_enabled: bool
     clamp: tuple[np.float32, np.float32] | None  # (clamp_min, clamp_max) of L
+    change_scans: int  # contradicting observations after which a cell forgets; 0 = never
     output_mode: OutputMode
     occupied_thresh: float
     free_thresh: float
@@ -70,6 +78,7 @@ class UpdateRule:
             kernel=kernel,
             filter_enabled=config.filter_enabled,
             clamp=None if bounds is None else (np.float32(bounds[0]), np.float32(bounds[1])),
+            change_scans=config.change_scans,
             output_mode=output.output_mode,
             occupied_thresh=output.occupied_thresh,
             free_thresh=output.free_thresh,
@@ -95,7 +104,8 @@ class UpdateRule:
         return self.filter_mode in COMPILED_FILTER_MODES
 
     def switches_and_bounds(self) -> tuple[tuple[bool, ...], tuple[np.float32, ...]]:
-        """compiled.apply_cells' ``switches`` and ``bounds``."""
+        """compiled.apply_cells' ``switches`` (the last two change_scans and NEAR_HIT_CELLS)
+        and ``bounds``."""
         clamp_min, clamp_max = self.clamp or (np.float32(0.0), np.float32(0.0))
         gate = self.gate
         switches = (
@@ -103,6 +113,8 @@ class UpdateRule:
             self.clamp is not None,
             self.output_mode == OutputMode.TRINARY,
             self.filter_mode == FilterMode.GATED,
+            self.change_scans,
+            NEAR_HIT_CELLS,
         )
         bounds = (
             clamp_min, clamp_max, gate.occupied_above, self.free_below,
@@ -119,13 +131,60 @@ class UpdateRule:
         )
 
 
-def clamped_sum(old: np.ndarray, delta: np.ndarray, clamp: tuple[np.float32, np.float32] | None):
-    """(L + D, clipped to ``clamp`` if given; the change actually made), in float32. The one
-    clamp rule of the numpy engine (compiled.apply_cells does the same per cell)."""
-    if clamp is None:
-        return old + delta, delta
-    new = np.clip(old + delta, clamp[0], clamp[1])
-    return new, new - old
+def changed_sum(
+    old: np.ndarray, cells: ScanCells, counts: np.ndarray, rule: UpdateRule
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """(new L, the change actually made, cells that forgot their past), in float32, for
+    the cells of ``cells`` with L ``old``; ``counts`` (uint8, the cells' contradiction
+    counts) is updated in place. The one per-cell rule of the numpy engine
+    (compiled.apply_cells does the same per cell).
+
+    Change detection (change_scans N > 0): an update contradicts a cell whose L has the
+    other sign: a hit in a cell the map holds free, or a miss in a cell it holds occupied
+    with no hit of the same scan within NEAR_HIT_CELLS of it (a beam through a wall's
+    surface beside the scan's own hits on that wall is the pose's or the beam's error, not
+    a removed obstacle: the beams through a removed one end far behind it). The count of
+    consecutive contradicting updates grows by one, and falls to 0 with any other update;
+    the N-th in a row makes the cell forget what came before them: L = N * D (all N
+    updates are the same D, l_free or l_occ), however long the history was. Then, with
+    clamping, L is clipped to the rule's bounds."""
+    delta = cells.delta
+    forgotten = 0
+    if rule.change_scans:
+        removed = (old > 0) & (delta < 0)
+        removed[removed] = ~near_hits(cells, np.flatnonzero(removed))
+        contradicts = removed | ((old < 0) & (delta > 0))
+        counted = np.where(contradicts, counts + np.uint8(1), np.uint8(0))
+        forget = counted >= rule.change_scans
+        forgotten = int(np.count_nonzero(forget))
+        counts[...] = np.where(forget, np.uint8(0), counted)
+        if forgotten:
+            new = np.where(forget, counted.astype(np.float32) * delta, old + delta)
+            if rule.clamp is not None:
+                new = np.clip(new, rule.clamp[0], rule.clamp[1])
+            return new, np.where(forget | (rule.clamp is not None), new - old, delta), forgotten
+    if rule.clamp is None:
+        return old + delta, delta, forgotten
+    new = np.clip(old + delta, rule.clamp[0], rule.clamp[1])
+    return new, new - old, forgotten
+
+
+def near_hits(cells: ScanCells, which: np.ndarray) -> np.ndarray:
+    """Whether a hit of the scan (D > 0) lies within NEAR_HIT_CELLS (Chebyshev, inside the
+    scan box) of each cell ``cells.index[which]``."""
+    hits = cells.index[cells.delta > 0]
+    width, height = cells.box.x1 - cells.box.x0, cells.box.y1 - cells.box.y0
+    rows, cols = np.divmod(cells.index[which], width)
+    near = np.zeros(which.size, dtype=bool)
+    if hits.size == 0:
+        return near
+    reach = range(-NEAR_HIT_CELLS, NEAR_HIT_CELLS + 1)
+    for dy, dx in itertools.product(reach, reach):
+        inside = (rows + dy >= 0) & (rows + dy < height) & (cols + dx >= 0) & (cols + dx < width)
+        target = (rows + dy) * width + cols + dx
+        found = np.minimum(np.searchsorted(hits, target), hits.size - 1)
+        near |= inside & (hits[found] == target)
+    return near
 
 
 def _flat(layer: np.ndarray) -> np.ndarray:
@@ -148,12 +207,12 @@ def apply_cells(
     cells: ScanCells,
     rule: UpdateRule,
     kernels: ModuleType | None = None,
-) -> None:
+) -> int:
     """Apply one scan's cells to the layers (see the module docstring) with the compiled
-    ``kernels`` (engine.kernels()) if they implement the rule's mode, else the numpy reference."""
+    ``kernels`` (engine.kernels()) if they implement the rule's mode, else the numpy
+    reference; the number of cells that forgot their past (changed_sum)."""
     if kernels is None or not rule.compiled:
-        apply_cells_numpy(layers, grid_box, cells, rule)
-        return
+        return apply_cells_numpy(layers, grid_box, cells, rule)
     box = cells.box
     geometry = (
         box.x0,
@@ -166,7 +225,9 @@ def apply_cells(
     )
     flat_layers = tuple(_flat(layers[name]) for name in FLAT_LAYERS)
     switches, bounds = rule.switches_and_bounds()
-    kernels.apply_cells(cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds)
+    forgotten = kernels.apply_cells(
+        cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds
+    )
     trinary = rule.output_mode == OutputMode.TRINARY
     if not trinary:
         flat = grid_index(cells, grid_box)
@@ -177,21 +238,24 @@ def apply_cells(
         dilated = kernels.dilated_cells(cells.index, box.x1 - box.x0, box.y1 - box.y0, radius)
         targets = ScanCells(box.dilated(radius), dilated, _NO_DELTA)
         _refresh_filtered_values(layers, grid_box, targets, rule, kernels)
+    return int(forgotten)
 
 
 def apply_cells_numpy(
     layers: Mapping[str, np.ndarray], grid_box: CellBox, cells: ScanCells, rule: UpdateRule
-) -> None:
+) -> int:
     """The numpy reference of apply_cells: one vectorised pass per kernel tap, summed over
     the scan's box grown by the kernel radius."""
     flat = grid_index(cells, grid_box)
-    raw = _flat(layers["raw"])
-    new, applied = clamped_sum(raw[flat], cells.delta, rule.clamp)
+    raw, contradictions = _flat(layers["raw"]), _flat(layers["contradictions"])
+    counts = contradictions[flat]
+    new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule)
+    contradictions[flat] = counts
     raw[flat] = new
     _flat(layers["observed"])[flat] = True
     _flat(layers["raw_values"])[flat] = rule.values(new)
     if not rule.filter_enabled:
-        return
+        return forgotten
     size, radius = rule.kernel.shape[0], rule.radius
     box = cells.box
     wide = box.dilated(radius)
@@ -212,21 +276,30 @@ def apply_cells_numpy(
     near = rule.value_radius
     targets = ScanCells(wide, local, _NO_DELTA) if near == radius else _within(cells, near)
     _refresh_filtered_values(layers, grid_box, targets, rule)
+    return forgotten
 
 
 def apply_dense(
     layers: Mapping[str, np.ndarray], grid_box: CellBox, update: ScanUpdate, rule: UpdateRule
-) -> None:
+) -> int:
     """Apply an update over its whole box (D is 0 where ``update.observed`` is False): the
-    path of kernels too large to sum tap by tap, F += v_n (*) D by FFT (filtering)."""
+    path of kernels too large to sum tap by tap, F += v_n (*) D by FFT (filtering). The
+    number of cells that forgot their past (changed_sum)."""
     rows, cols = box_slices(grid_box, update.box)
     raw = layers["raw"][rows, cols]
-    raw[...], applied = clamped_sum(raw, update.delta, rule.clamp)
+    seen = update.observed
+    counts = layers["contradictions"][rows, cols][seen]
+    new, applied_seen, forgotten = changed_sum(raw[seen], ScanCells.of_update(update), counts, rule)
+    layers["contradictions"][rows, cols][seen] = counts
+    raw[seen] = new
+    applied = np.zeros_like(update.delta)
+    applied[seen] = applied_seen
     layers["observed"][rows, cols] |= update.observed
     wide_rows, wide_cols = box_slices(grid_box, update.box.dilated(rule.radius))
     layers["filtered"][wide_rows, wide_cols] += filter_update(applied, rule.kernel)
     layers["filtered_known"][wide_rows, wide_cols] |= dilate_known(update.observed, rule.radius, pad=True)
     refresh_values(layers, grid_box, update.box.dilated(rule.value_radius), rule)
+    return forgotten
 
 
 def refilter(layers: Mapping[str, np.ndarray], grid_box: CellBox, rule: UpdateRule) -> None:

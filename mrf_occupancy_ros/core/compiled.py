@@ -6,7 +6,8 @@
   arithmetic of raycast.traverse (the y crossings before the k-th x crossing are
   ceil((first_x + k) * dist_y / dist_x - first_y)), so the cells are the same, ties at
   lattice corners included; sensor_model.rasterize is the numpy reference.
-- ``apply_cells``: L += D (clamped or not), observed, F += v_n (*) D, filtered known and
+- ``apply_cells``: L += D (with change detection and clamping, as cell_update.changed_sum),
+  the contradiction counts, observed, F += v_n (*) D, filtered known and
   the trinary OccupancyGrid values, touching only the scan's cells and their kernel
   neighbourhood. Every float operation is the one cell_update.apply_cells_numpy does, in
   the same order per cell (L in float32; v_n (*) D summed in float64, taps in C order,
@@ -219,22 +220,40 @@ def _trinary(log_odds: np.float32, occupied_above: np.float32, free_below: np.fl
     return 101 * (log_odds > occupied_above) + (log_odds < free_below) - 1
 
 
+@_jit_inline
+def _near_hit(hits: np.ndarray, cell: int, width: int, height: int, radius: int) -> bool:
+    """Whether one of ``hits`` (ascending box indices) lies within ``radius`` (Chebyshev,
+    inside the box) of box cell ``cell`` (cell_update.near_hits)."""
+    if hits.size == 0:
+        return False
+    row, col = cell // width, cell % width
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            if 0 <= row + dy < height and 0 <= col + dx < width:
+                target = (row + dy) * width + col + dx
+                found = min(np.searchsorted(hits, target), hits.size - 1)
+                if hits[found] == target:
+                    return True
+    return False
+
+
 @_jit
 def apply_cells(
     index: np.ndarray, delta: np.ndarray, geometry: tuple, layers: tuple, kernel: np.ndarray,
     switches: tuple, bounds: tuple,
-) -> None:  # fmt: skip
+) -> int:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
-    v_n (*) D to F (see the module docstring). With ``trinary`` the raw values of the scan's
-    cells are written, and the filtered ones within the kernel radius (of the gated map with
-    ``gated``; with r = 0 the caller writes those again, as it does with scale output).
+    v_n (*) D to F (see the module docstring); the number of cells that forgot their past.
+    With ``trinary`` the raw values of the scan's cells are written, and the filtered ones
+    within the kernel radius (of the gated map with ``gated``; with r = 0 the caller writes
+    those again, as it does with scale output).
 
     The arguments as cell_update.UpdateRule and apply_cells pack them: ``geometry`` the
     scan box and the grid in cells (box_x0, box_y0, width, height, grid_x0, grid_y0,
     grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
-    ``switches`` (filter_enabled, clamp, trinary, gated); ``bounds`` the float32 log-odds
-    (clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below,
-    kept_floor).
+    ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells);
+    ``bounds`` the float32 log-odds (clamp_min, clamp_max, occupied_above, free_below,
+    confident_above, seen_free_below, kept_floor).
 
     One sweep over the target rows y. Source row y + r enters: its cells are added to L and
     their D kept dense in a ring of the 2r + 1 source rows around y (rows beyond the box
@@ -242,8 +261,10 @@ def apply_cells(
     of the target columns within r of the row's cells. The target row's cells are the
     union of the slots' bitmaps, taken run by run."""
     box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width = geometry
-    raw, observed, raw_values, filtered, filtered_known, filtered_values = layers
-    filter_enabled, clamp, trinary, gated = switches
+    raw, observed, raw_values, filtered, filtered_known, filtered_values, contradictions = layers
+    filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells = switches
+    forgotten = 0
+    hits = index[delta > 0] if change_scans > 0 else index[:0]  # ascending, as index
     clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below, kept_floor = bounds
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
     size = kernel.shape[0]
@@ -268,12 +289,27 @@ def apply_cells(
             for i in range(np.uint64(starts[entering]), np.uint64(starts[entering + 1])):
                 cell = np.uint64(index[i] + to_grid)
                 old = raw[cell]
+                update = delta[i]
+                forget = False
+                count = 0
+                if change_scans > 0:  # cell_update.changed_sum
+                    removed = old > 0 and update < 0
+                    if removed and _near_hit(hits, index[i], width, height, near_hit_cells):
+                        removed = False
+                    if removed or (old < 0 and update > 0):
+                        count = contradictions[cell] + 1
+                    forget = count >= change_scans
+                    contradictions[cell] = 0 if forget else count
+                    if forget:
+                        forgotten += 1
+                new = np.float32(count) * update if forget else old + update
                 if clamp:
-                    new = min(max(old + delta[i], clamp_min), clamp_max)
+                    new = min(max(new, clamp_min), clamp_max)
+                    applied = new - old
+                elif forget:
                     applied = new - old
                 else:
-                    new = old + delta[i]
-                    applied = delta[i]
+                    applied = update
                 raw[cell] = new
                 observed[cell] = True
                 if trinary:
@@ -315,6 +351,7 @@ def apply_cells(
                     start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
                     occupied_above, free_below, confident_above, seen_free_below, kept_floor,
                 )  # fmt: skip
+    return forgotten
 
 
 @_jit
@@ -584,9 +621,12 @@ def warm_up() -> None:
     delta = np.where(occupied, np.float32(1.0), np.float32(-1.0)).astype(np.float32)
     one = np.float32(1.0)
     kernel = np.full((3, 3), 0.1)
-    layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy())
+    counts = np.zeros(20, dtype=np.uint8)
+    layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy(), counts)
     bounds = (-one, one, one, -one, one, -one, one)
-    apply_cells(index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True), bounds)
+    apply_cells(
+        index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1), bounds
+    )
     dilated = dilated_cells(index, 3, 2, 1)
     edge_values(dilated, layer32, layer32, flags, 5, kernel, (one, one, -one, one, one))
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]

@@ -14,6 +14,9 @@ from .kernel import make_kernel
 from .modes import Engine, FilterMode, KernelMode, Mode, OutputMode
 from .sensor_model import SensorModel
 
+MAX_CHANGE_SCANS = 100
+"""Largest change_scans: contradiction counts are kept in a uint8 layer."""
+
 
 def _set_mode(config: object, name: str, kind: type[Mode]) -> None:
     """Store field ``name`` of a frozen dataclass as a member of ``kind`` (ValueError if none)."""
@@ -57,6 +60,10 @@ class OutputConfig:
 class MapperConfig:
     """Everything that shapes the maps, and the engine that computes them.
 
+    ``change_scans`` N > 0 lets the map follow a changing world (cell_update.changed_sum):
+    a cell whose last N observations all contradicted L forgets what came before them.
+    0 keeps every observation forever (the paper's accumulation).
+
     ``filter_enabled`` False keeps only the raw map: F, filtered known and the filtered
     values stay empty (used to measure what the filter costs). ``engine`` numpy keeps the
     mapper on the numpy reference even when the compiled kernels are loaded.
@@ -69,6 +76,7 @@ class MapperConfig:
     clamp: bool = False
     clamp_min: float = -2.0
     clamp_max: float = 3.5
+    change_scans: int = 0
     max_cells: int = 100_000_000
     grow_chunk: int = 64
     filter_enabled: bool = True
@@ -78,8 +86,16 @@ class MapperConfig:
         _set_mode(self, "engine", Engine)
         if self.clamp and not self.clamp_min < 0.0 < self.clamp_max:
             raise ValueError(f"need clamp_min < 0 < clamp_max, got {self.clamp_min}, {self.clamp_max}")
+        if not 0 <= self.change_scans <= MAX_CHANGE_SCANS:
+            raise ValueError(f"change_scans must be in [0, {MAX_CHANGE_SCANS}], got {self.change_scans}")
 
     @property
     def clamp_bounds(self) -> tuple[float, float] | None:
         """(clamp_min, clamp_max) of L when clamping, else None."""
         return (self.clamp_min, self.clamp_max) if self.clamp else None
+
+    @property
+    def additive(self) -> bool:
+        """Whether maps of separate scan sets add up to the map of all of them (OnlineMapper.add):
+        neither clamping nor change detection, which both depend on the order of scans."""
+        return not self.clamp and self.change_scans == 0

@@ -2,8 +2,10 @@
 
 Per scan with update D (sensor_model): L += D and F += v_n (*) D, touching only the cells
 the scan observed (and their kernel neighbourhood for F), never the rest of its bounding
-box or of the map (cell_update, the one writer of the layers). With clamping, the change
-actually applied to L is what is filtered, so F == v_n (*) L holds at all times. Kernels
+box or of the map (cell_update, the one writer of the layers). With change detection
+(``change_scans``: a cell whose last N observations all contradicted it forgets its past)
+or clamping, the change actually applied to L is what is filtered, so F == v_n (*) L holds
+at all times. Kernels
 larger than 7 x 7 (the exact kernel) are applied to the scan's box by FFT instead.
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
@@ -51,15 +53,18 @@ LAYERS = {
     "filtered_known": Layer(np.bool_, False),
     "raw_values": Layer(np.int8, -1),  # OccupancyGrid values of L
     "filtered_values": Layer(np.int8, -1),  # OccupancyGrid values of F
+    "contradictions": Layer(np.uint8, 0),  # consecutive updates against L (change detection)
 }
 
 
 @dataclass(frozen=True)
 class InsertResult:
-    """What one integrated scan did: cells it observed and the box of cells it changed."""
+    """What one integrated scan did: cells it observed, the box of cells it changed and the
+    cells that forgot their past (change detection: the world changed there)."""
 
     observed_cells: int
     changed: CellBox | None
+    changed_cells: int = 0
 
 
 class OnlineMapper:
@@ -74,6 +79,8 @@ class OnlineMapper:
         self.revision = 0  # incremented whenever any cell value may have changed
         self.compiled_scans = 0
         """Scans integrated by the compiled kernels (the others by the numpy engine)."""
+        self.changed_cells = 0
+        """Cells that forgot their past since start (change detection, InsertResult)."""
         if self.config.engine == Engine.NUMBA:
             engine.kernels()  # loads them now, unless a background load was started
 
@@ -165,14 +172,17 @@ class OnlineMapper:
         return self.kernel.size <= DIRECT_MAX_TAPS or not self.config.filter_enabled
 
     def _apply_cells(self, cells: ScanCells, kernels: ModuleType | None) -> InsertResult:
-        apply_cells(self.grid.layers, self.grid.box, cells, self.rule, kernels)
+        changed = apply_cells(self.grid.layers, self.grid.box, cells, self.rule, kernels)
         self.revision += 1
-        return InsertResult(int(cells.index.size), cells.box.dilated(self.margin))
+        self.changed_cells += changed
+        return InsertResult(int(cells.index.size), cells.box.dilated(self.margin), changed)
 
     def _apply_dense(self, update: ScanUpdate) -> InsertResult:
-        apply_dense(self.grid.layers, self.grid.box, update, self.rule)
+        changed = apply_dense(self.grid.layers, self.grid.box, update, self.rule)
         self.revision += 1
-        return InsertResult(int(np.count_nonzero(update.observed)), update.box.dilated(self.margin))
+        self.changed_cells += changed
+        observed = int(np.count_nonzero(update.observed))
+        return InsertResult(observed, update.box.dilated(self.margin), changed)
 
     def set_filter(self, filter_config: FilterConfig) -> None:
         """Use another kernel: F is recomputed from L in one pass (F == v_n (*) L); with
@@ -203,14 +213,27 @@ class OnlineMapper:
         refresh_values(self.grid.layers, self.grid.box, self.grid.box, self.rule)
         self.revision += 1
 
+    def set_change_scans(self, change_scans: int) -> None:
+        """Detect changes after ``change_scans`` contradicting observations (0 = never) from
+        the next scan on. The maps stay as they are (the rule reads only future updates);
+        switching detection on or off starts every count afresh.
+
+        Raises ValueError (out of range), changing nothing."""
+        config = replace(self.config, change_scans=change_scans)
+        if (change_scans == 0) != (self.config.change_scans == 0):
+            self.grid["contradictions"][...] = 0
+        self.config = config
+        self.rule = UpdateRule.of(config, self.kernel)
+
     def set_engine(self, engine_choice: Engine) -> None:
         """Map the next scans with another engine (the maps are the same, bit for bit)."""
         self.config = replace(self.config, engine=engine_choice)
 
     def add(self, other: OnlineMapper) -> None:
         """This map += ``other``: raw and filtered log-odds summed, known cells united, every
-        value recomputed. Exact for mappers of the same resolution and kernel without
-        clamping (additivity: F of the sum is the sum of the Fs)."""
+        value recomputed. Exact for mappers of the same resolution and kernel whose
+        configuration is ``additive`` (F of the sum is the sum of the Fs); contradiction
+        counts are not summed (they are kept as they are here)."""
         if other.grid.box.cells == 0:
             return
         self.grid.ensure(other.grid.box)
@@ -226,7 +249,8 @@ class OnlineMapper:
     def restore(self, box: CellBox, layers: dict[str, np.ndarray]) -> None:
         """Replace the map by saved layers (state.py): ``raw``, ``filtered``, ``observed``
         and ``filtered_known`` over ``box`` (global cell indices), each shaped (rows, cols)
-        of the box; the OccupancyGrid values are recomputed from them. The mapper takes the
+        of the box, and ``contradictions`` if saved (else every count 0); the OccupancyGrid
+        values are recomputed from them. The mapper takes the
         arrays over (copied only if of another dtype or not C-contiguous).
 
         Raises ValueError (a layer missing or of another shape) or MapCapacityError,
@@ -240,6 +264,9 @@ class OnlineMapper:
         names = ("raw", "filtered", "observed", "filtered_known")
         if any(name not in layers or np.shape(layers[name]) != shape for name in names):
             raise ValueError(f"need the layers {', '.join(names)}, each shaped {shape}")
+        if "contradictions" in layers and np.shape(layers["contradictions"]) != shape:
+            raise ValueError(f"the contradictions layer must be shaped {shape}")
+        names = (*names, "contradictions") if "contradictions" in layers else names
         previous = (self.grid.box, self.grid.layers)
         self.grid.box = box
         self.grid.layers = {

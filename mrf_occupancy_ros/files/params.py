@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from ..core.config import FilterConfig, MapperConfig, OutputConfig
+from ..core.config import MAX_CHANGE_SCANS, FilterConfig, MapperConfig, OutputConfig
 from ..core.mapper import OnlineMapper
 from ..core.modes import FilterMode, Mode, OutputMode
 from ..core.scan import Pose2D
@@ -123,6 +123,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("clamp", False, "Clamp raw log-odds to [clamp_min, clamp_max].", True),
     ParamSpec("clamp_min", -2.0, "Lower log-odds clamp (OctoMap: -2).", True, -100.0, -1e-6),
     ParamSpec("clamp_max", 3.5, "Upper log-odds clamp (OctoMap: 3.5).", True, 1e-6, 100.0),
+    ParamSpec(
+        "change_scans",
+        0,
+        "A cell whose last N observations all contradicted the map forgets its past (0 = never).",
+        low=0,
+        high=MAX_CHANGE_SCANS,
+    ),
     # MRF filter (live changes recompute the filtered map from the raw one).
     ParamSpec("kernel_mode", "paper", "MRF kernel: paper (n_v window) or exact.", choices=("paper", "exact")),
     ParamSpec("kernel_size", 3, "n_v of the paper kernel (odd).", low=3, high=31, odd=True),
@@ -259,6 +266,7 @@ def mapper_config(values: dict[str, Value]) -> MapperConfig:
         clamp=bool(values["clamp"]),
         clamp_min=float(values["clamp_min"]),
         clamp_max=float(values["clamp_max"]),
+        change_scans=int(values["change_scans"]),
         max_cells=int(values["max_cells"]),
     )
 

@@ -1,7 +1,8 @@
 """The mapper's state on disk: everything needed to continue mapping bit for bit.
 
 A state file holds the raw log-odds L, the filtered log-odds F, both known masks, the
-grid's window of the global cell lattice and the parameters that shaped them. F is saved
+cells' contradiction counts (change detection, cell_update.changed_sum), the grid's
+window of the global cell lattice and the parameters that shaped them. F is saved
 rather than recomputed because an incremental F and a batch v_n (*) L differ in float
 rounding. The int8 OccupancyGrid values are recomputed on load (they follow L, F and the
 output parameters).
@@ -10,7 +11,10 @@ Layout, all little-endian::
 
     MAGIC (12 bytes) | format version (u32) | header length (u32) | header (UTF-8 JSON)
     | raw (float32) | filtered (float32) | observed (bool) | filtered_known (bool)
-    | SHA-256 of everything before it (32 bytes)
+    | contradictions (uint8) | SHA-256 of everything before it (32 bytes)
+
+Format version 1 files (without the contradiction counts) are read too: their counts
+start at 0.
 
 Layers are row-major (rows, cols) arrays of the header's box, row 0 = lowest y. Writing is
 atomic: a temporary file in the state file's own directory, fsync, rename over the old
@@ -48,11 +52,13 @@ from ..errors import MapCapacityError, StateError
 MAGIC = b"\x89MRFSTATE\r\n\x1a"
 """First bytes of every state file (non-ASCII first byte and CR LF: like PNG, so text-mode
 copies and foreign files are told apart from damaged ones)."""
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 PREFIX = struct.Struct("<II")  # format version, header length
 DIGEST_SIZE = hashlib.sha256().digest_size
 MAX_HEADER_BYTES = 1 << 20
-STATE_LAYERS = ("raw", "filtered", "observed", "filtered_known")
+STATE_LAYERS = ("raw", "filtered", "observed", "filtered_known", "contradictions")
+VERSION_LAYERS = {1: STATE_LAYERS[:4], FORMAT_VERSION: STATE_LAYERS}
+"""The layers a file of each readable format version holds, in file order."""
 FILTER_KEYS = {
     "mode": "kernel_mode",
     "size": "size",
@@ -192,21 +198,23 @@ def _read(path: Path, stream: BinaryIO, size: int) -> SavedState:
     if len(prefix) < PREFIX.size:
         raise StateError(f"{path} is truncated ({size} bytes)")
     version, header_length = PREFIX.unpack(prefix)
-    if version != FORMAT_VERSION:
-        raise StateError(f"{path} has state format version {version}; this version reads {FORMAT_VERSION}")
+    if version not in VERSION_LAYERS:
+        readable = " and ".join(map(str, VERSION_LAYERS))
+        raise StateError(f"{path} has state format version {version}; this version reads {readable}")
+    names = VERSION_LAYERS[version]
     if header_length > min(MAX_HEADER_BYTES, size):
         raise StateError(f"{path} is damaged: its header length {header_length} is impossible")
     header_bytes = stream.read(header_length)
-    box, saved_shaping, saved_filter = _parse_header(path, header_bytes)
+    box, saved_shaping, saved_filter = _parse_header(path, header_bytes, names)
     shape = (box.y1 - box.y0, box.x1 - box.x0)
     cells = shape[0] * shape[1]
     expected = len(MAGIC) + PREFIX.size + header_length + DIGEST_SIZE
-    expected += cells * sum(_dtype(name).itemsize for name in STATE_LAYERS)
+    expected += cells * sum(_dtype(name).itemsize for name in names)
     if size != expected:
         raise StateError(f"{path} is truncated or damaged: {size} bytes, its header describes {expected}")
     digest = hashlib.sha256(magic + prefix + header_bytes)
     layers: dict[str, np.ndarray] = {}
-    for name in STATE_LAYERS:
+    for name in names:
         layer = np.empty(shape, dtype=_dtype(name))
         flat = layer.reshape(-1).view(np.uint8)
         if stream.readinto(flat) != flat.size:
@@ -218,7 +226,9 @@ def _read(path: Path, stream: BinaryIO, size: int) -> SavedState:
     return SavedState(path, box, saved_shaping, saved_filter, layers)
 
 
-def _parse_header(path: Path, header_bytes: bytes) -> tuple[CellBox, dict[str, Any], FilterConfig]:
+def _parse_header(
+    path: Path, header_bytes: bytes, names: tuple[str, ...]
+) -> tuple[CellBox, dict[str, Any], FilterConfig]:
     try:
         header = json.loads(header_bytes)
         x0, y0, x1, y1 = (int(v) for v in header["box"])
@@ -233,7 +243,7 @@ def _parse_header(path: Path, header_bytes: bytes) -> tuple[CellBox, dict[str, A
         filter_config = FilterConfig(**{FILTER_KEYS[key]: value for key, value in saved_filter.items()})
     except (ValueError, TypeError) as error:
         raise StateError(f"cannot use state {path}: {' '.join(str(error).split())}") from None
-    if layer_types != {name: _dtype(name).str for name in STATE_LAYERS}:
+    if layer_types != {name: _dtype(name).str for name in names}:
         raise StateError(f"{path} holds other layers than this version's: {sorted(layer_types)}")
     if x1 < x0 or y1 < y0:
         raise StateError(f"{path} is damaged: its box {[x0, y0, x1, y1]} is inside out")
@@ -256,7 +266,7 @@ def restore_mapper(state: SavedState, config: MapperConfig) -> OnlineMapper:
         raise StateError(f"{state.path} was made with other parameters: {'; '.join(problems)}")
     try:
         mapper = OnlineMapper(replace(config, filter=state.filter))
-        mapper.restore(state.box, {name: state.layers[name] for name in STATE_LAYERS})
+        mapper.restore(state.box, state.layers)
         if state.filter != config.filter:
             mapper.set_filter(config.filter)
     except (ValueError, MapCapacityError) as error:

@@ -386,6 +386,10 @@ class MrfMapperNode(Node):
         self._filter_before = self.mapper.config.filter
         if output != self.mapper.config.output:
             self.mapper.set_output(output)
+        change_scans = int(settings["change_scans"])
+        if change_scans != self.mapper.config.change_scans:
+            self.mapper.set_change_scans(change_scans)
+            self.get_logger().info(f"now change_scans {change_scans}")
         source.mount = params.laser_offset(settings)
         source.tolerance = float(settings["pose_tolerance"])
         self.pipeline.sync.max_scan_wait = float(settings["max_scan_wait"])

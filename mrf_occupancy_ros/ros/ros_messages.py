@@ -109,6 +109,7 @@ def pipeline_values(pipeline: ScanPipeline, internal_errors: Mapping[str, int]) 
         "map_bytes": mapper.grid.nbytes,
         "map_revision": mapper.revision,
         "compiled_scans": mapper.compiled_scans,
+        "changed_cells": mapper.changed_cells,
         "paused": str(pipeline.paused).lower(),
         **{f"internal_errors.{where}": n for where, n in sorted(internal_errors.items())},
     }

@@ -1,0 +1,267 @@
+"""``mrf_bench`` item 8: a changing world, side by side for today's accumulation, OctoMap's
+clamping and change detection (``change_scans``), in one run.
+
+- Adaptation (sim.changes.changing_room: a 12 x 8 m room, 1081-beam scans at 10 Hz from a
+  robot pacing a line): after HISTORY scans of the world as it was, the box is removed,
+  the doorway closed and the cabinet moved. For each kind of change, the scans after it
+  that observe one of its cells, until at least 90 % of its cells (those any scan after
+  the change observed) read right in the published OccupancyGrid: free (0) where the
+  object left, occupied (100) where it now stands.
+- What people leave behind (sim.changes.people_corridor): the share of the cells the
+  walkers crossed (free in the static world) that read occupied 20 scans after the last
+  of them has gone.
+- Cost: seconds of insert_scan per scan over the history, as a ratio to accumulation's.
+- Static quality, when the shared recordings are there (recordings.py): held-out beams of
+  each mode's raw and filtered maps on every shared log and bag.
+
+The scans of a scenario are simulated once and fed to every mode, so the modes see the
+same beams. Parameters: the shipped params files (config/), each mode's own parameters
+on top of them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.mapper import OnlineMapper
+from ..core.scan import LaserScan, Pose2D
+from ..core.sensor_model import beam_ends, scan_cells
+from ..evaluation.truth import World
+from ..files.params import Value, load_params_file, mapper_config
+from ..sim.changes import ChangingWorld, changing_room, people_corridor
+from ..sim.lidar import ROOM_LIDAR, Lidar, measure
+from ..sim.worlds import Trajectory
+
+SCAN_RATE = 10.0
+"""Hz of the simulated scans."""
+SCANS_AFTER = 40
+"""Scans simulated after a change (the window in which it must show)."""
+RIGHT_SHARE = 0.9
+"""Share of a change's cells that must read right."""
+PEOPLE_SETTLE_SCANS = 20
+"""Scans after the last walker has gone at which people's traces are counted."""
+HISTORY_CYCLE = 600
+"""Scans of history simulated (longer histories repeat them)."""
+PEOPLE_DURATION = 60.0
+"""Seconds of the people corridor scenario (its walkers are gone by 80 % of it)."""
+CHANGE_KINDS = {
+    "removed box": ("box_removed",),
+    "closed door": ("door_closed",),
+    "moved furniture": ("box_moved_from", "box_moved_to"),
+}
+"""Kinds of change measured, by the sim.changes labels of their cells."""
+OCTOMAP_CLAMP = {"clamp": True, "clamp_min": -2.0, "clamp_max": 3.5}
+
+
+def modes(values: dict[str, Value]) -> dict[str, dict[str, Value]]:
+    """The compared modes' parameters on top of a params file's ``values``: accumulation
+    (no clamping, no change detection), OctoMap's clamping, and change detection with the
+    file's change_scans (or the table's default when the file has it off)."""
+    change_scans = int(values["change_scans"]) or DEFAULT_CHANGE_SCANS
+    plain = values | {"clamp": False, "change_scans": 0}
+    return {
+        "accumulate": plain,
+        "clamp": plain | OCTOMAP_CLAMP,
+        f"detect (change_scans {change_scans})": plain | {"change_scans": change_scans},
+    }
+
+
+DEFAULT_CHANGE_SCANS = 5
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Simulated scans of a changing world: times (s), laser poses and ranges."""
+
+    world: ChangingWorld
+    times: np.ndarray
+    poses: list[Pose2D]
+    ranges: np.ndarray  # (scans, beams) float32
+    lidar: Lidar
+
+    def scan(self, i: int) -> LaserScan:
+        lidar = self.lidar
+        last = lidar.angle_min + lidar.angle_increment * (lidar.count - 1)
+        return LaserScan(
+            self.ranges[i], lidar.angle_min, last, lidar.angle_increment, lidar.range_min, lidar.range_max
+        )
+
+
+def record(world: ChangingWorld, trajectory: Trajectory, times: np.ndarray, seed: int = 0) -> Recording:
+    """Scans at ``times`` (s), each measured in the world as it is then."""
+    rng = np.random.default_rng(seed)
+    x, y, yaw = trajectory.pose_at(times)
+    poses = [Pose2D(float(a), float(b), float(c)) for a, b, c in zip(x, y, yaw, strict=True)]
+    ranges = np.stack(
+        [measure(ROOM_LIDAR, world.at(t), p.x, p.y, p.yaw, rng) for t, p in zip(times, poses, strict=True)]
+    )
+    return Recording(world, times, poses, ranges, ROOM_LIDAR)
+
+
+def room_recording(history: int) -> Recording:
+    """The changing room with its change after ``history`` scans, and SCANS_AFTER scans
+    after it. Histories longer than HISTORY_CYCLE repeat its first HISTORY_CYCLE scans (the
+    robot paces the same line; the evidence grows as it would, simulated once)."""
+    change_time = 0.05 + (history - 0.5) / SCAN_RATE
+    world, trajectory = changing_room(
+        change_time=change_time, duration=change_time + SCANS_AFTER / SCAN_RATE + 1
+    )
+    before = 0.05 + np.arange(min(history, HISTORY_CYCLE)) / SCAN_RATE
+    after = change_time + (0.5 + np.arange(SCANS_AFTER)) / SCAN_RATE
+    simulated = record(world, trajectory, np.concatenate([before, after]))
+    order = np.concatenate([np.arange(history) % before.size, before.size + np.arange(SCANS_AFTER)])
+    times = np.concatenate([0.05 + np.arange(history) / SCAN_RATE, after])
+    return Recording(
+        world, times, [simulated.poses[i] for i in order], simulated.ranges[order], simulated.lidar
+    )
+
+
+class WorldWindow:
+    """Reads a mapper's int8 layers at the cells of a World's grid (same lattice)."""
+
+    def __init__(self, world: World):
+        self.world = world
+        self.offset = tuple(round(v / world.resolution) for v in world.origin)  # global cell of [0, 0]
+
+    def values(self, mapper: OnlineMapper, layer: str) -> np.ndarray:
+        """The layer's values over the world's grid (-1 beyond the map)."""
+        rows, cols = self.world.occupied.shape
+        out = np.full((rows, cols), -1, dtype=np.int8)
+        box = mapper.grid.box
+        x0, y0 = max(box.x0, self.offset[0]), max(box.y0, self.offset[1])
+        x1, y1 = min(box.x1, self.offset[0] + cols), min(box.y1, self.offset[1] + rows)
+        if x0 < x1 and y0 < y1:
+            out[y0 - self.offset[1] : y1 - self.offset[1], x0 - self.offset[0] : x1 - self.offset[0]] = (
+                mapper.grid[layer][y0 - box.y0 : y1 - box.y0, x0 - box.x0 : x1 - box.x0]
+            )
+        return out
+
+    def observed(self, mapper: OnlineMapper, scan: LaserScan, pose: Pose2D) -> np.ndarray:
+        """The world cells one scan observes."""
+        config = mapper.config
+        cells = scan_cells(beam_ends(scan, pose, config.sensor, config.resolution), config.sensor)
+        rows, cols = np.divmod(cells.index, cells.box.x1 - cells.box.x0)
+        x, y = cols + cells.box.x0 - self.offset[0], rows + cells.box.y0 - self.offset[1]
+        inside = (x >= 0) & (y >= 0) & (x < self.world.occupied.shape[1]) & (y < self.world.occupied.shape[0])
+        seen = np.zeros(self.world.occupied.shape, dtype=bool)
+        seen[y[inside], x[inside]] = True
+        return seen
+
+
+LAYERS = {"raw": "raw_values", "filtered": "filtered_values"}
+
+
+def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> dict[str, Any]:
+    """Map the recording (its change after ``history`` scans) in one mode: per kind of
+    change and map, the observing scans until RIGHT_SHARE of its cells read right (None:
+    not within the window), and the seconds of insert_scan per history scan."""
+    mapper = OnlineMapper(mapper_config(values))
+    started = time.perf_counter()
+    for i in range(history):
+        mapper.insert_scan(recording.scan(i), recording.poses[i])
+    seconds_per_scan = (time.perf_counter() - started) / history
+    world = recording.world
+    window = WorldWindow(world.base)
+    masks = {
+        kind: {change.label: change for change in world.changes if change.label in labels}
+        for kind, labels in CHANGE_KINDS.items()
+    }
+    seen = np.zeros(world.base.occupied.shape, dtype=bool)
+    observing = dict.fromkeys(CHANGE_KINDS, 0)
+    counts: dict[str, list[int]] = {kind: [] for kind in CHANGE_KINDS}
+    snapshots = []
+    for i in range(history, recording.times.size):
+        scan, pose = recording.scan(i), recording.poses[i]
+        now = window.observed(mapper, scan, pose)
+        mapper.insert_scan(scan, pose)
+        seen |= now
+        snapshots.append({m: window.values(mapper, layer) for m, layer in LAYERS.items()})
+        for kind, changes in masks.items():
+            cells = np.zeros_like(seen)
+            for change in changes.values():
+                cells |= change.mask
+            observing[kind] += bool((now & cells).any())
+            counts[kind].append(observing[kind])
+    result: dict[str, Any] = {"insert_ms_per_scan": 1000.0 * seconds_per_scan}
+    for kind, changes in masks.items():
+        want = np.full(seen.shape, -2, dtype=np.int8)  # -2: not a cell of this change
+        for change in changes.values():
+            want[change.mask & seen] = 100 if change.occupied else 0
+        cells = want >= 0
+        result[kind] = {"cells": int(cells.sum())}
+        for name in LAYERS:
+            shares = [
+                float((snap[name][cells] == want[cells]).mean()) if cells.any() else 1.0 for snap in snapshots
+            ]
+            first = next((k for k, share in enumerate(shares) if share >= RIGHT_SHARE), None)
+            result[kind][name] = None if first is None else counts[kind][first]
+            result[kind][f"{name}_share_at_end"] = round(shares[-1], 4)
+    result["changed_cells"] = mapper.changed_cells
+    return result
+
+
+def people_recording(duration: float = PEOPLE_DURATION) -> Recording:
+    """Scans of the people corridor until PEOPLE_SETTLE_SCANS after the last walker has gone."""
+    world, trajectory = people_corridor(duration)
+    scans = int((world.walkers_gone_at() - 0.05) * SCAN_RATE) + 1 + PEOPLE_SETTLE_SCANS
+    return record(world, trajectory, 0.05 + np.arange(scans) / SCAN_RATE)
+
+
+def people_traces(recording: Recording, values: dict[str, Value]) -> dict[str, Any]:
+    """The share of cells walkers crossed (free in the world) that read occupied
+    PEOPLE_SETTLE_SCANS scans after the last one has gone, in the raw and filtered maps."""
+    mapper = OnlineMapper(mapper_config(values))
+    for i in range(recording.times.size):
+        mapper.insert_scan(recording.scan(i), recording.poses[i])
+    world = recording.world
+    window = WorldWindow(world.base)
+    crossed = world.people_cells(0.0, world.walkers_gone_at()) & ~world.base.occupied
+    result: dict[str, Any] = {"crossed_cells": int(crossed.sum())}
+    for name, layer in LAYERS.items():
+        values_now = window.values(mapper, layer)
+        result[f"{name}_occupied_share"] = round(float((values_now[crossed] == 100).mean()), 5)
+    return result
+
+
+def params_files(share: Callable[..., Path | None]) -> dict[str, dict[str, Value]]:
+    """The shipped params files (config/mrf_mapper.yaml, config/real_lidar.yaml) found by
+    ``share`` (bags.replay.package_share), by file name."""
+    found = {}
+    for name in ("mrf_mapper.yaml", "real_lidar.yaml"):
+        path = share("config", name)
+        if path is not None:
+            found[name] = load_params_file(path)
+    return found
+
+
+def run(
+    files: dict[str, dict[str, Value]], histories: tuple[int, ...], log: Callable[[str], None]
+) -> dict[str, Any]:
+    """Item 8 for each params file: adaptation after each history, people, cost."""
+    results: dict[str, Any] = {"histories": list(histories), "scans_after": SCANS_AFTER}
+    recordings = {}
+    for history in histories:
+        log(f"   simulating the changing room ({history} scans of history) ...")
+        recordings[history] = room_recording(history)
+    log("   simulating people walking through a corridor ...")
+    people = people_recording()
+    for file_name, values in files.items():
+        per_file: dict[str, Any] = {}
+        for mode, mode_values in modes(values).items():
+            log(f"   {file_name}: {mode} ...")
+            per_file[mode] = {
+                "adaptation": {str(h): adaptation(recordings[h], h, mode_values) for h in histories},
+                "people": people_traces(people, mode_values),
+            }
+        base = per_file["accumulate"]["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
+        for mode_result in per_file.values():
+            cost = mode_result["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
+            mode_result["cost_ratio"] = round(cost / base, 3)
+        results[file_name] = per_file
+    return results
