@@ -202,6 +202,16 @@ class BagReader:
         except _READ_ERRORS as error:
             raise BagError(f"cannot read a {msgtype} of {self.path}: {one_line(error)}") from None
 
+    def stamp_ns(self, raw: bytes) -> int:
+        """The header stamp (ns) of ``raw_messages`` bytes of a message that starts with a
+        std_msgs/Header, without decoding it (0 if too short): in CDR after the 4-byte
+        encapsulation header, in ROS 1 after Header.seq."""
+        if len(raw) < 12:
+            return 0
+        layout = ("<iI" if raw[1] & 1 else ">iI") if self.is_rosbag2 else "<II"
+        sec, nanosec = struct.unpack_from(layout, raw, 4)
+        return sec * 1_000_000_000 + nanosec
+
     def _to_cdr(self, raw: bytes, source_type: str, msgtype: str) -> bytes:
         if self.is_rosbag2:
             return raw

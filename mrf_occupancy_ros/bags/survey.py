@@ -1,6 +1,9 @@
 """What a bag holds, read once before it is mapped: its topics, the frames and clocks of its
 scans and poses, and its tree of transforms (bag_plan decides from this how to map it).
 
+Every scan's and pose's header stamp is kept (read from the serialised bytes, not decoded),
+so that the plan can count the scans each pose source places (coverage) before mapping.
+
 Clocks: a topic's (or a transform edge's) clock offset is the median of header stamp minus
 log time over its messages, in seconds. The log time is the recorder's clock, so two
 inputs whose offsets differ by seconds were stamped on different clocks. Scans and poses
@@ -14,6 +17,8 @@ import statistics
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import Rejected
 from ..ingest.frame_tree import FrameTree, Rigid
@@ -29,8 +34,9 @@ CONSTANT_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class StreamSurvey:
-    """A scan or pose topic: its type, message count, and the frames and clock offset (s)
-    of its sampled messages (None when every sampled stamp was zero)."""
+    """A scan or pose topic: its type, message count, the frames and clock offset (s) of its
+    sampled messages (None when every sampled stamp was zero), and every message's header
+    stamp (ns, log-time order)."""
 
     topic: str
     msgtype: str
@@ -38,6 +44,7 @@ class StreamSurvey:
     frames: tuple[str, ...]
     child_frames: tuple[str, ...]
     offset: float | None
+    stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), compare=False)
 
 
 @dataclass
@@ -97,6 +104,7 @@ class BagSurvey:
     edges: dict[str, EdgeSurvey]
     tf_topics: tuple[str, ...]
     start_ns: int
+    end_ns: int = 0
 
     def structure(self) -> FrameTree:
         """The frame tree's shape (every edge as a timeless identity), for chains and roots."""
@@ -123,14 +131,19 @@ def survey_bag(path: Path) -> BagSurvey:
         pose_topics = [t for t, kind in topics.items() if kind in POSE_TYPES]
         tf_topics = tuple(t for t in (TF_TOPIC, TF_STATIC_TOPIC) if topics.get(t) in TF_TYPES)
         samples: dict[str, list[tuple[int, object]]] = {t: [] for t in scan_topics + pose_topics}
+        stamps = {t: array.array("q") for t in samples}
         edges: dict[str, EdgeSurvey] = {}
         for topic, log_ns, raw in reader.raw_messages([*scan_topics, *pose_topics, *tf_topics]):
             if topic in tf_topics:
                 _add_transforms(edges, reader.decode(raw, topics[topic]), log_ns, topic == TF_STATIC_TOPIC)
-            elif len(samples[topic]) < SAMPLED:
+                continue
+            stamps[topic].append(reader.stamp_ns(raw))
+            if len(samples[topic]) < SAMPLED:
                 samples[topic].append((log_ns, reader.decode(raw, topics[topic])))
         counts = {t: reader.message_count([t]) for t in topics}
-        streams = {t: _stream(t, topics[t], counts[t], samples[t]) for t in samples}
+        streams = {
+            t: _stream(t, topics[t], counts[t], samples[t], np.array(stamps[t], np.int64)) for t in samples
+        }
         return BagSurvey(
             path=path,
             topics=topics,
@@ -140,6 +153,7 @@ def survey_bag(path: Path) -> BagSurvey:
             edges=edges,
             tf_topics=tf_topics,
             start_ns=reader.start_ns,
+            end_ns=reader.end_ns,
         )
 
 
@@ -155,7 +169,9 @@ def _add_transforms(edges: dict[str, EdgeSurvey], message: object, log_ns: int, 
         edge.add(sample, log_ns)
 
 
-def _stream(topic: str, msgtype: str, count: int, sampled: list[tuple[int, object]]) -> StreamSurvey:
+def _stream(
+    topic: str, msgtype: str, count: int, sampled: list[tuple[int, object]], stamps_ns: np.ndarray
+) -> StreamSurvey:
     frames: dict[str, None] = {}
     children: dict[str, None] = {}
     offsets = []
@@ -169,4 +185,4 @@ def _stream(topic: str, msgtype: str, count: int, sampled: list[tuple[int, objec
         if stamp_ns != 0:
             offsets.append(stamp_ns - log_ns)
     offset = statistics.median(offsets) / NS if offsets else None
-    return StreamSurvey(topic, msgtype, count, tuple(frames), tuple(children), offset)
+    return StreamSurvey(topic, msgtype, count, tuple(frames), tuple(children), offset, stamps_ns)
