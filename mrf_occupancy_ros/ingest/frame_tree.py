@@ -157,6 +157,14 @@ class FrameTree:
         """Seconds spanned by the longest dynamic edge kept (0 when there is none)."""
         return max((e.series.duration for e in self._edges.values() if not e.static), default=0.0)
 
+    def moving_spans(self) -> dict[str, tuple[str, int, float | None, float | None]]:
+        """Parent, samples held, oldest and newest stamp (s) of every moving edge, by child."""
+        return {
+            child: (edge.parent, len(edge.series), edge.series.oldest, edge.series.newest)
+            for child, edge in self._edges.items()
+            if not edge.static
+        }
+
     def set_transform(self, parent: str, child: str, stamp: float, value: Rigid, static: bool) -> bool:
         """Add a transform of ``child`` in ``parent``; False (nothing changed) if it would
         close a loop. A child given a new parent, or switching between static and dynamic,

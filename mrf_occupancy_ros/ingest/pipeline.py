@@ -51,6 +51,9 @@ class PipelineStats:
     transforms_received: int = 0
     transforms_rejected: Counter[str] = field(default_factory=Counter)
     newest_integrated_stamp_ns: int | None = None
+    first_scan_stamp: float | None = None
+    last_scan_stamp: float | None = None
+    """Oldest and newest header stamp (s) of the scans received with a nonzero stamp."""
     integration_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
     latency_seconds: deque[float] = field(default_factory=lambda: deque(maxlen=TIMING_WINDOW))
     """Receipt of a scan message to the end of its integration (includes waiting for a pose)."""
@@ -157,6 +160,9 @@ class ScanPipeline:
         self.stats.scans_received += 1
         try:
             stamp, stamp_ns = header_stamp(msg), header_stamp_ns(msg)
+            stats = self.stats
+            stats.first_scan_stamp = min(stamp, stats.first_scan_stamp or stamp)
+            stats.last_scan_stamp = max(stamp, stats.last_scan_stamp or stamp)
             scan = scan_from_msg(msg)
             validate_scan(scan)
         except Rejected as rejected:
