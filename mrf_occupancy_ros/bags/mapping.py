@@ -106,6 +106,7 @@ class BagRun:
     seconds: float = 0.0
     first_ns: int | None = None
     last_ns: int | None = None
+    diagnosis: str | None = None
 
 
 @dataclass

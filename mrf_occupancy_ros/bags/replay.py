@@ -27,9 +27,11 @@ from typing import Any, TextIO
 from ..core import engine
 from ..errors import BagError, MapCapacityError, ParamsError, ReplayError
 from ..files.params import Value, defaults, load_params_file, mapper_config
+from ..ingest.diagnosis import diagnose
 from .mapping import BagRun, MappingResult, map_bags
 from .outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
 from .plan import PlanOptions, plan_bag
+from .recordings import separate_recordings
 
 PACKAGE = "mrf_occupancy_ros"
 DEFAULT_BAG = "corridor"
@@ -176,6 +178,9 @@ def plan_options(args: argparse.Namespace, values: dict[str, Value]) -> PlanOpti
         preferred_fixed_frame=str(values["map_frame"]).lstrip("/"),
         base_frame=args.base_frame.lstrip("/"),
         truth_topic=args.truth_topic,
+        pose_tolerance=float(values["pose_tolerance"]),
+        pose_buffer_span=float(values["pose_buffer_span"]),
+        laser_mount=(float(values["laser_x"]), float(values["laser_y"]), float(values["laser_yaw"])),
     )
 
 
@@ -210,6 +215,7 @@ def offline_summary(result: MappingResult, jobs: int, scheduler: str | None = No
         "combine": result.combine,
         "timeline_messages": result.timeline_messages,
         "notes": [note for run in runs for note in run.plan.notes] + result.notes,
+        "diagnosis": [f"{run.plan.path.name}: {run.diagnosis}" for run in runs if run.diagnosis],
     }
 
 
@@ -236,6 +242,9 @@ def _bag_entry(run: BagRun) -> dict[str, Any]:
         "transforms_rejected": dict(sorted(stats.transforms_rejected.items())),
         "seconds": round(run.seconds, 4),
         "notes": list(plan.notes),
+        "pose_candidates": dict(plan.candidates),
+        "scans_placed_by_stamps": plan.placed,
+        "diagnosis": run.diagnosis,
     }
 
 
@@ -274,6 +283,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"mrf_replay: {plan.summary()}", file=sys.stderr)
         for note in plan.notes:
             print(f"mrf_replay: note: {plan.path.name}: {note}", file=sys.stderr)
+    recordings = separate_recordings(plans)
+    if recordings:
+        print(f"mrf_replay: note: {recordings}", file=sys.stderr)
     planning = time.perf_counter() - started
     out: Path = args.out
     try:
@@ -295,6 +307,11 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
         for note in result.notes:
             print(f"mrf_replay: note: {note}", file=sys.stderr)
+        tolerance = float(values["pose_tolerance"])
+        for bag in result.runs:
+            bag.diagnosis = diagnose(bag.stats, bag.plan.inputs, tolerance, bag.plan.alternative)
+            if bag.diagnosis:
+                print(f"mrf_replay: {bag.plan.path.name}: {bag.diagnosis}", file=sys.stderr)
         mapper = result.mapper
         maps = FinalMaps(
             mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
@@ -304,6 +321,8 @@ def run(args: argparse.Namespace) -> int:
         summary["engine"] = engine_summary(result)
         writing = result.timeline_seconds
     summary["planning_seconds"] = round(planning, 4)
+    if recordings:
+        summary.setdefault("notes", []).append(recordings)
     if summary["scans_integrated"] == 0:
         write_summary(out, summary)
         reason = nothing_mapped_reason(summary)
