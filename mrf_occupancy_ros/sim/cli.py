@@ -2,6 +2,7 @@
 
     mrf_sim WORLD OUT [--storage mcap|sqlite3] [--seed N] [--pose-type pose|odom|tf]
             [--scan-topic T] [--laser-mount X Y YAW] [--clock-offset S] [--ros1] [--no-localiser]
+            [--late-localiser S] [--no-laser-mount] [--decoy-goal] [--second-laser]
 
 Topics: the scan topic (``/scan``; sensor_msgs/LaserScan, frame ``laser``, mounted on the
 base at X, Y, YAW: the base origin by default), ``/ground_truth`` (nav_msgs/OccupancyGrid
@@ -20,6 +21,12 @@ robot's clock (its scans, odometry and odom -> base_link) reads S seconds ahead 
 recorder's, which stamps map -> odom and logs every message. ``--ros1`` writes a ROS 1
 .bag file, converted from the rosbag2 with rosbags. The same world, seed and options give
 the same messages.
+
+Decoys, as in bags nobody on the team made: ``--late-localiser S`` starts map -> odom S s
+into the run (a localiser started late); ``--no-laser-mount`` records no /tf_static mount
+(the scans' frame is in no transform); ``--decoy-goal`` adds ``/pose_goal``, two
+navigation goals (PoseStamped in ``map``); ``--second-laser`` a rear laser on
+``/scan_rear`` (frame ``laser_rear``, mounted backwards, in /tf_static with ``tf``).
 """
 
 from __future__ import annotations
@@ -51,6 +58,9 @@ DRIFT = (0.02, -0.01, 0.004)
 """Odometry drift of the ``tf`` shape: metres, metres, radians per second of driving."""
 LOCALISER_RATE = 10.0
 """Hz of the ``map -> odom`` correction of the ``tf`` shape."""
+REAR_MOUNT = (-0.1, 0.0, float(np.pi))
+"""The ``--second-laser`` on the base (m, m, rad): at the back, looking back."""
+REAR_FRAME = "laser_rear"
 
 
 @dataclass(frozen=True)
@@ -64,6 +74,10 @@ class Shape:
     clock_offset: float = 0.0
     ros1: bool = False
     localiser: bool = True
+    late_localiser: float = 0.0
+    laser_mount_recorded: bool = True
+    decoy_goal: bool = False
+    second_laser: bool = False
 
     def label(self, world: str, seed: int) -> str:
         """The bag's ``mrf_sim`` custom data: the defaults' fields, then what differs."""
@@ -74,6 +88,10 @@ class Shape:
                 ("laser_mount", ",".join(map(str, self.laser_mount)), "0.0,0.0,0.0"),
                 ("clock_offset", self.clock_offset, 0.0),
                 ("localiser", self.localiser, True),
+                ("late_localiser", self.late_localiser, 0.0),
+                ("laser_mount_recorded", self.laser_mount_recorded, True),
+                ("decoy_goal", self.decoy_goal, False),
+                ("second_laser", self.second_laser, False),
             )
             if value != default
         ]
@@ -170,6 +188,8 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
     scan_x, scan_y, scan_yaw = trajectory.pose_at(scan_times)
     mounted = shape.laser_mount != (0.0, 0.0, 0.0)
     localiser = np.arange(-LEAD_TIME, trajectory.duration + LEAD_TIME, 1.0 / LOCALISER_RATE)
+    localiser = localiser[localiser >= shape.late_localiser - LEAD_TIME]
+    goals = trajectory.duration * np.array([0.3, 0.7]) if shape.decoy_goal else np.zeros(0)
     events = sorted(
         [(t, 0, i) for i, t in enumerate(pose_times)]
         + [(t, 1, i) for i, t in enumerate(scan_times)]
@@ -178,15 +198,17 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
             if shape.pose_type == "tf" and shape.localiser
             else []
         )
+        + [(t, 3, i) for i, t in enumerate(goals)]
     )
     lidar = scenario.lidar
     robot_clock = round(shape.clock_offset * NS)
     with BagWriter(out, storage, custom_data={"mrf_sim": shape.label(world_name, seed)}) as bag:
         truth_ns = START_NS - int(2 * LEAD_TIME * NS)
         bag.write_grid("/ground_truth", truth_ns, "map", world.values(), world.resolution, world.origin)
-        if shape.pose_type == "tf":
+        if shape.pose_type == "tf" and shape.laser_mount_recorded:
             mount = planar_transform(truth_ns + robot_clock, "base_link", lidar.frame_id, *shape.laser_mount)
-            bag.write_transforms(TF_STATIC_TOPIC, truth_ns, [mount])
+            rear = planar_transform(truth_ns + robot_clock, "base_link", REAR_FRAME, *REAR_MOUNT)
+            bag.write_transforms(TF_STATIC_TOPIC, truth_ns, [mount, *([rear] if shape.second_laser else [])])
         for t, kind, i in events:
             log_ns = START_NS + round(t * NS)
             stamp = log_ns + robot_clock
@@ -203,6 +225,14 @@ def _simulate(world_name: str, out: Path, storage: str, seed: int, shape: Shape)
                 }
                 scan = laser_scan(stamp, lidar.frame_id, ranges, **geometry)
                 bag.write(shape.scan_topic, scan, log_time_ns=log_ns, qos=OFFERED_SENSOR)
+                if shape.second_laser:
+                    ranges = measure(lidar, world, *_compose(base, REAR_MOUNT), rng)
+                    scan = laser_scan(stamp, REAR_FRAME, ranges, **geometry)
+                    bag.write("/scan_rear", scan, log_time_ns=log_ns, qos=OFFERED_SENSOR)
+            elif kind == 3:
+                goal = trajectory.pose_at(np.array([t]))
+                message = pose_stamped(stamp, "map", *(float(v[0]) for v in goal))
+                bag.write("/pose_goal", message, log_time_ns=log_ns)
             elif kind == 2:
                 correction = _inverse(*(float(v) for v in drift(np.array(t))))
                 bag.write_transforms(TF_TOPIC, log_ns, [planar_transform(log_ns, "map", "odom", *correction)])
@@ -251,6 +281,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
     parser.add_argument("--no-localiser", action="store_true", help="tf: no map -> odom (odometry only)")
+    parser.add_argument(
+        "--late-localiser",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="tf: map -> odom starts S s into the run",
+    )
+    parser.add_argument("--no-laser-mount", action="store_true", help="tf: no /tf_static laser mount")
+    parser.add_argument(
+        "--decoy-goal", action="store_true", help="add /pose_goal: two navigation goals in map"
+    )
+    parser.add_argument("--second-laser", action="store_true", help="add a rear laser on /scan_rear")
     args = parser.parse_args(argv)
     if args.out.exists():
         print(f"mrf_sim: {args.out} exists already; not overwriting", file=sys.stderr)
@@ -262,6 +304,10 @@ def main(argv: list[str] | None = None) -> int:
         args.clock_offset,
         args.ros1,
         not args.no_localiser,
+        args.late_localiser,
+        not args.no_laser_mount,
+        args.decoy_goal,
+        args.second_laser,
     )
     try:
         result = simulate(args.world, args.out, args.storage, args.seed, shape=shape)
