@@ -28,6 +28,8 @@
     clamp: false                               # [start] Clamp raw log-odds to [clamp_min, clamp_max].
     clamp_min: -2.0                            # [start] Lower log-odds clamp (OctoMap: -2).
     clamp_max: 3.5                             # [start] Upper log-odds clamp (OctoMap: 3.5).
+    change_scans: 0                            # A cell whose last N observations all contradicted the map
+                                               # forgets its past (a changing world; README), 0 = never.
     # MRF filter: a live change recomputes the filtered map from the raw one at once.
     kernel_mode: paper                         # paper (n_v x n_v window) or exact (truncated MAP filter).
     kernel_size: 3                             # n_v of the paper kernel (odd, 3..31).

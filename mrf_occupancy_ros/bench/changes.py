@@ -4,9 +4,10 @@ clamping and change detection (``change_scans``), in one run.
 - Adaptation (sim.changes.changing_room: a 12 x 8 m room, 1081-beam scans at 10 Hz from a
   robot pacing a line): after HISTORY scans of the world as it was, the box is removed,
   the doorway closed and the cabinet moved. For each kind of change, the scans after it
-  that observe one of its cells, until at least 90 % of its cells (those any scan after
-  the change observed) read right in the published OccupancyGrid: free (0) where the
-  object left, occupied (100) where it now stands.
+  that observe one of its cells, until at least 90 % of its cells (those a noise-free
+  beam after the change reached: an object's surface where it now stands, every cell
+  where it left) read right in the published OccupancyGrid: free (0) where the object
+  left, occupied (100) where it now stands.
 - What people leave behind (sim.changes.people_corridor): the share of the cells the
   walkers crossed (free in the static world) that read occupied 20 scans after the last
   of them has gone.
@@ -35,7 +36,7 @@ from ..core.sensor_model import beam_ends, scan_cells
 from ..evaluation.truth import World
 from ..files.params import Value, load_params_file, mapper_config
 from ..sim.changes import ChangingWorld, changing_room, people_corridor
-from ..sim.lidar import ROOM_LIDAR, Lidar, measure
+from ..sim.lidar import ROOM_LIDAR, Lidar, measure, true_ranges
 from ..sim.worlds import Trajectory
 
 SCAN_RATE = 10.0
@@ -86,10 +87,20 @@ class Recording:
     lidar: Lidar
 
     def scan(self, i: int) -> LaserScan:
+        return self._scan(self.ranges[i])
+
+    def true_scan(self, i: int) -> LaserScan:
+        """Scan ``i`` without noise, in the static world (what an object's cells are: its
+        surface, where it stands; everything, where it left)."""
+        pose = self.poses[i]
+        world = self.world.static_at(float(self.times[i]))
+        return self._scan(true_ranges(self.lidar, world, pose.x, pose.y, pose.yaw).astype(np.float32))
+
+    def _scan(self, ranges: np.ndarray) -> LaserScan:
         lidar = self.lidar
         last = lidar.angle_min + lidar.angle_increment * (lidar.count - 1)
         return LaserScan(
-            self.ranges[i], lidar.angle_min, last, lidar.angle_increment, lidar.range_min, lidar.range_max
+            ranges, lidar.angle_min, last, lidar.angle_increment, lidar.range_min, lidar.range_max
         )
 
 
@@ -172,13 +183,13 @@ def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> 
         kind: {change.label: change for change in world.changes if change.label in labels}
         for kind, labels in CHANGE_KINDS.items()
     }
-    seen = np.zeros(world.base.occupied.shape, dtype=bool)
+    seen = np.zeros(world.base.occupied.shape, dtype=bool)  # cells a noise-free beam reached
     observing = dict.fromkeys(CHANGE_KINDS, 0)
     counts: dict[str, list[int]] = {kind: [] for kind in CHANGE_KINDS}
     snapshots = []
     for i in range(history, recording.times.size):
         scan, pose = recording.scan(i), recording.poses[i]
-        now = window.observed(mapper, scan, pose)
+        now = window.observed(mapper, recording.true_scan(i), pose)
         mapper.insert_scan(scan, pose)
         seen |= now
         snapshots.append({m: window.values(mapper, layer) for m, layer in LAYERS.items()})
@@ -265,3 +276,36 @@ def run(
             mode_result["cost_ratio"] = round(cost / base, 3)
         results[file_name] = per_file
     return results
+
+
+def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """mrf_bench's table rows of item 8: per params file, mode and history, the scans each
+    kind of change takes to show (raw / filtered), people's traces and the cost ratio."""
+    rows = []
+    for file_name, per_file in results.items():
+        if not isinstance(per_file, dict) or "accumulate" not in per_file:
+            continue
+        for mode, item in per_file.items():
+            for history, adaptation in item["adaptation"].items():
+                shown = "; ".join(
+                    f"{kind} {_scans(adaptation[kind]['raw'])} / {_scans(adaptation[kind]['filtered'])}"
+                    for kind in CHANGE_KINDS
+                )
+                rows.append(
+                    (f"8. {file_name}, {mode}, {history} scans of history: scans to show", shown, "<= 10")
+                )
+            raw, filtered = (100 * item["people"][f"{name}_occupied_share"] for name in LAYERS)
+            label = f"8. {file_name}, {mode}: people's cells occupied {PEOPLE_SETTLE_SCANS} scans on"
+            rows.append((label, f"{raw:.2f} % / {filtered:.2f} %", "< 1 %"))
+            rows.append(
+                (
+                    f"8. {file_name}, {mode}: cost per scan, ratio to accumulation",
+                    f"{item['cost_ratio']:.2f}",
+                    "<= 1.15",
+                )
+            )
+    return rows
+
+
+def _scans(count: int | None) -> str:
+    return f"> {SCANS_AFTER}" if count is None else str(count)

@@ -1,7 +1,7 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
-              [--scale-out BAGS]
+              [--scale-out BAGS] [--changes HISTORIES]
 
 Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
 per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
@@ -12,7 +12,9 @@ building, no-return clearing off and on; 2. per-scan time in a 40 m and a 400 m 
 over DDS (``--live-seconds 0`` skips it); 5. bytes per map cell; 6. replays of the CARMEN
 logs in ``--datasets`` (when present); 7. with ``--scale-out BAGS`` (`make bench`: 8),
 mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 and 2 worker
-processes, and the speed-up (bench_cluster). ``--numpy`` uses the numpy reference path
+processes, and the speed-up (bench_cluster); 8. with ``--changes 600,6000`` (`make bench`), a
+changing world after each history of scans, for accumulation, OctoMap's clamping and
+change detection side by side (bench.changes). ``--numpy`` uses the numpy reference path
 instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
 """
 
@@ -33,7 +35,7 @@ from typing import Any
 from ..core import compiled
 from ..core.modes import Engine
 from ..errors import LiveError
-from . import cluster, core, native
+from . import changes, cluster, core, native
 from .live import live
 from .plot import write_plot
 from .scans import RESOLUTION, hokuyo_scans
@@ -111,6 +113,11 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     if args.scale_out:
         log(f"7. scale-out: {args.scale_out} office bags in-process and on 1 and 2 Dask workers ...")
         results["scale_out"] = cluster.scale_out(args.scale_out, log=log)
+    if args.changes:
+        log(f"8. a changing world after {', '.join(map(str, args.changes))} scans of history ...")
+        from ..bags.replay import package_share  # the shipped params files, as mrf_replay finds them
+
+        results["changes"] = changes.run(changes.params_files(package_share), args.changes, log)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
 
@@ -217,9 +224,22 @@ def table(results: dict[str, Any]) -> str:
         )
     if "scale_out" in results:
         rows += cluster.table_rows(results["scale_out"])
+    if "changes" in results:
+        rows += changes.table_rows(results["changes"])
     lines = [f"| {' | '.join(row)} |" for row in rows]
     lines.insert(1, "|---|---|---|")
     return "\n".join(lines) + "\n"
+
+
+def _histories(text: str) -> tuple[int, ...]:
+    """--changes: positive scan counts, comma-separated."""
+    try:
+        histories = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        histories = ()
+    if not histories or min(histories) < 1:
+        raise argparse.ArgumentTypeError(f"need positive scan counts like 600,6000, got {text!r}")
+    return histories
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -240,6 +260,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--scale-out", type=int, default=0, metavar="BAGS",
         help="7. map BAGS office bags in-process and on 1 and 2 Dask workers (0: skip; make bench: 8)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--changes", type=_histories, default=(), metavar="HISTORIES",
+        help="8. a changing world after each history (scans, comma-separated; make bench: 600,6000)",
     )  # fmt: skip
     args = parser.parse_args(argv)
     bad_scale_out = args.scale_out < 0 or args.scale_out == 1

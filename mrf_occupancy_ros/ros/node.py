@@ -53,11 +53,12 @@ from ..files.params import (
     Value,
     pipeline_from_params,
 )
+from ..ingest.diagnosis import diagnose, source_inputs
 from ..ingest.frame_tree import FrameTree
 from ..ingest.pose_sync import PoseSource, TfPoses
 from ..ingest.publication import PublishRule
 from .backlog import InputBacklog
-from .health import Health, RejectionLog
+from .health import WARN_THROTTLE, Health, RejectionLog
 from .node_state import StateFile
 from .qos import DIAGNOSTICS_DEPTH, MAP_QOS, POSE_QOS, SCAN_QOS, TF_QOS, TF_STATIC_QOS
 from .ros_messages import (
@@ -278,6 +279,11 @@ class MrfMapperNode(Node):
         values = pipeline_values(self.pipeline, self.internal_errors)
         values["input_lag_ms"] = f"{1e3 * self.backlog.lag:.1f}"  # the last pose/transform's time queued
         values |= self.state.values() if self.state else {}
+        inputs = source_inputs(self.pipeline.source, self.resolve_topic_name("pose"))
+        diagnosis = diagnose(self.pipeline.stats, inputs, float(self._settings["pose_tolerance"]))
+        if diagnosis is not None:  # under 90 % of the scans integrated: why, and the likely fix
+            values["diagnosis"] = diagnosis
+            self.get_logger().warning(diagnosis, throttle_duration_sec=WARN_THROTTLE)
         status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
         stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(diagnostic_array(stamp, status_name, node_name, level, message, values))

@@ -49,6 +49,7 @@ CUSTOM = {
     "clamp": True,
     "clamp_min": -3.0,
     "clamp_max": 4.0,
+    "change_scans": 7,
     "kernel_mode": "exact",
     "kernel_size": 5,
     "sigma2": 0.5,

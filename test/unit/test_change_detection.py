@@ -99,23 +99,31 @@ def moved_obstacle_scans(count: int, moved_after: int) -> list[tuple[LaserScan, 
     return scans
 
 
+def raw_values_at(mapper: OnlineMapper, cells: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The raw map's values at global cells (x, y)."""
+    box = mapper.grid.box
+    return mapper.raw_values[cells[1] - box.y0, cells[0] - box.x0]
+
+
 @pytest.mark.parametrize("history", [20, 400])
 def test_a_moved_wall_shows_after_change_scans_whatever_the_history(history):
     scans = moved_obstacle_scans(history + 8, history)
     mapper = OnlineMapper(MapperConfig(change_scans=4, engine=Engine.NUMPY))
-    old_wall = None
+    accumulated = OnlineMapper(MapperConfig(engine=Engine.NUMPY))
     for i, (scan, pose) in enumerate(scans):
         mapper.insert_scan(scan, pose)
-        if i == history - 1:
-            old_wall = mapper.raw_values == 100
-        if i == history + 3:  # the 4th scan of the moved wall
-            assert np.count_nonzero(mapper.raw_values[old_wall] == 0) > 0.9 * np.count_nonzero(old_wall)
-    assert mapper.changed_cells > 0.9 * np.count_nonzero(old_wall)
-    accumulated = OnlineMapper(MapperConfig(engine=Engine.NUMPY))
-    for scan, pose in scans:
         accumulated.insert_scan(scan, pose)
+        if i == history - 1:
+            rows, cols = np.nonzero(mapper.raw_values == 100)
+            old_wall = (cols + mapper.grid.box.x0, rows + mapper.grid.box.y0)
+            assert rows.size > 100
+        if i == history + 2:  # the 3rd scan of the moved wall: the old one still stands
+            assert np.count_nonzero(raw_values_at(mapper, old_wall) == 100) > 0.9 * rows.size
+        if i == history + 3:  # the 4th: gone
+            assert np.count_nonzero(raw_values_at(mapper, old_wall) == 0) > 0.9 * rows.size
+    assert mapper.changed_cells > 0.9 * rows.size
     if history == 400:  # without detection the old wall stands 8 scans on
-        assert np.count_nonzero(accumulated.raw_values[old_wall] == 100) > 0.9 * np.count_nonzero(old_wall)
+        assert np.count_nonzero(raw_values_at(accumulated, old_wall) == 100) > 0.9 * rows.size
 
 
 @pytest.mark.skipif(not compiled.AVAILABLE, reason="numba is not installed")
