@@ -80,9 +80,13 @@ def test_a_miss_beside_a_hit_of_the_same_scan_is_no_removal():
     cells = ScanCells(CellBox(0, 0, 5, 1), np.arange(5), delta)
     assert near_hits(cells, np.array([0, 2, 4])).tolist() == [False, True, True]
     old = np.full(5, 50.0, dtype=np.float32)
-    counts = np.zeros(5, dtype=np.uint8)
+    counts = np.array([0, 0, 2, 0, 0], dtype=np.uint8)
     changed_sum(old, cells, counts, rule(3))
-    assert counts.tolist() == [1, 1, 0, 0, 0]
+    assert counts.tolist() == [1, 1, 2, 0, 0]  # beside the hit: kept as it was
+    old = np.full(5, -50.0, dtype=np.float32)  # free: a far miss agrees, a near one is kept
+    counts = np.array([2, 0, 2, 1, 0], dtype=np.uint8)
+    changed_sum(old, cells, counts, rule(3))
+    assert counts.tolist() == [0, 0, 2, 2, 0]
 
 
 def moved_obstacle_scans(count: int, moved_after: int) -> list[tuple[LaserScan, Pose2D]]:
