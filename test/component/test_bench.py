@@ -47,7 +47,7 @@ def test_map_size_and_memory(workload):
     assert result["large_map_cells"] == [8000, 8000]  # 400 m at 0.05 m
     assert result["small_map_cells"] == [832, 832]  # 40 m plus the kernel radius, in 16-cell chunks
     assert result["bytes_per_cell"] == pytest.approx(13.0, abs=0.01)
-    assert sum(result["layer_bytes_per_cell"].values()) == 12
+    assert sum(result["layer_bytes_per_cell"].values()) == 13
 
 
 def test_publishing_builds_4000_by_4000_maps(workload):
