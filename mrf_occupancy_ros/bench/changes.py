@@ -170,8 +170,10 @@ LAYERS = {"raw": "raw_values", "filtered": "filtered_values"}
 
 def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> dict[str, Any]:
     """Map the recording (its change after ``history`` scans) in one mode: per kind of
-    change and map, the observing scans until RIGHT_SHARE of its cells read right (None:
-    not within the window), and the seconds of insert_scan per history scan."""
+    change, its cells, the observing scans counted after each scan since the change
+    (``observing``), and per map the observing scans until RIGHT_SHARE of its cells read
+    right (None: not within the window) and the share right after each scan
+    (``<map>_shares``); and the milliseconds of insert_scan per history scan."""
     mapper = OnlineMapper(mapper_config(values))
     started = time.perf_counter()
     for i in range(history):
@@ -205,14 +207,14 @@ def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> 
         for change in changes.values():
             want[change.mask & seen] = 100 if change.occupied else 0
         cells = want >= 0
-        result[kind] = {"cells": int(cells.sum())}
+        result[kind] = {"cells": int(cells.sum()), "observing": counts[kind]}
         for name in LAYERS:
             shares = [
                 float((snap[name][cells] == want[cells]).mean()) if cells.any() else 1.0 for snap in snapshots
             ]
             first = next((k for k, share in enumerate(shares) if share >= RIGHT_SHARE), None)
             result[kind][name] = None if first is None else counts[kind][first]
-            result[kind][f"{name}_share_at_end"] = round(shares[-1], 4)
+            result[kind][f"{name}_shares"] = [round(share, 4) for share in shares]
     result["changed_cells"] = mapper.changed_cells
     return result
 

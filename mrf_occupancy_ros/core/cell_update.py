@@ -50,7 +50,8 @@ FLAT_LAYERS = (
 )  # fmt: skip
 """The layers compiled.apply_cells updates, in its argument order."""
 NEAR_HIT_CELLS = 1
-"""A miss within this many cells of one of the scan's hits never counts as a removal."""
+"""A miss within this many cells of one of the scan's hits leaves a cell's contradiction
+count as it is (changed_sum)."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
 
 
@@ -145,10 +146,9 @@ def changed_sum(
     through a surface beside the scan's own hits on it is the pose's or the range's error:
     the beams through a removed obstacle end far behind it) and leaves the count as it is.
     The count of consecutive contradicting updates grows by one, and falls to 0 with any
-    other update;
-    the N-th in a row makes the cell forget what came before them: L = N * D (all N
-    updates are the same D, l_free or l_occ), however long the history was. Then, with
-    clamping, L is clipped to the rule's bounds."""
+    other update; the N-th in a row makes the cell forget what came before them: L = N * D
+    (all N updates are the same D, l_free or l_occ), however long the history was. Then,
+    with clamping, L is clipped to the rule's bounds."""
     delta = cells.delta
     forgotten = 0
     if rule.change_scans:
