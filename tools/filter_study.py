@@ -34,6 +34,7 @@ import numpy as np
 from mrf_occupancy_ros.bags.mapping import MappingResult, map_bags
 from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.bags.replay import bundled_bag
+from mrf_occupancy_ros.bench.recordings import Source, scores, shared_sources, split_map
 from mrf_occupancy_ros.core.conversions import occupancy_values, probability
 from mrf_occupancy_ros.core.filter_modes import published_log_odds
 from mrf_occupancy_ros.core.filtering import dilate_known, filter_map
@@ -48,7 +49,7 @@ from mrf_occupancy_ros.sim.cli import simulate
 
 from .filter_report import modes_figure, results_markdown, write_results
 from .filter_variants import EDGE, GATED, HEADLINE, HELDOUT_SWEEP, PAPER, SEED_VARIANTS, SWEEP, Variant
-from .heldout_maps import Source, layer_scores, scores, shared_sources, split_map
+from .heldout_maps import layer_scores
 from .real_data import DEFAULT_BAGS, DEFAULT_DATASETS, DEFAULT_PARAMS, REPO, consistency, log_endpoints
 
 WORLDS = ("corridor", "office")

@@ -34,6 +34,7 @@ import numpy as np
 
 from mrf_occupancy_ros.bags.mapping import map_bags
 from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
+from mrf_occupancy_ros.bench.recordings import bag_source, log_source, scores, split_map
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import FilterMode
 from mrf_occupancy_ros.datasets.carmen import CarmenLog, parse_log, read_lines
@@ -42,7 +43,6 @@ from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayE
 from mrf_occupancy_ros.files.figures import write_side_by_side
 from mrf_occupancy_ros.files.params import Value, load_params_file
 
-from .heldout_maps import bag_source, log_source, scores, split_map
 from .heldout_maps import table as heldout_table
 
 REPO = Path(__file__).resolve().parents[1]

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from mrf_occupancy_ros.bench.recordings import Source, scores, shared_sources, split_map
 from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayError
 from mrf_occupancy_ros.files.params import Value, load_params_file
 
-from .heldout_maps import Source, scores, shared_sources, split_map
 from .real_data import DEFAULT_BAGS, DEFAULT_DATASETS, DEFAULT_PARAMS, REPO
 
 P_HIT = (0.6, 0.7, 0.8, 0.9)

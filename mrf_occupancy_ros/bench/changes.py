@@ -38,6 +38,7 @@ from ..files.params import Value, load_params_file, mapper_config
 from ..sim.changes import ChangingWorld, changing_room, people_corridor
 from ..sim.lidar import ROOM_LIDAR, Lidar, measure, true_ranges
 from ..sim.worlds import Trajectory
+from .recordings import held_out_table
 
 SCAN_RATE = 10.0
 """Hz of the simulated scans."""
@@ -58,22 +59,27 @@ CHANGE_KINDS = {
 }
 """Kinds of change measured, by the sim.changes labels of their cells."""
 OCTOMAP_CLAMP = {"clamp": True, "clamp_min": -2.0, "clamp_max": 3.5}
+CHANGE_SCANS_SWEEP = (3, 5, 7, 10)
+"""The change_scans compared: the trade-off between adapting and static quality."""
+STATIC_PARAMS = "real_lidar.yaml"
+"""The params file whose modes are scored on the shared real recordings."""
+STATIC_TARGETS = {"hit_rate": -0.01, "blocked_rate": 1.1, "log_loss": 1.05}
+"""Static quality against accumulation's: hit rate at most 0.01 lower, blocked rate and
+log-loss at most these times accumulation's."""
 
 
-def modes(values: dict[str, Value]) -> dict[str, dict[str, Value]]:
+def modes(
+    values: dict[str, Value], sweep: tuple[int, ...] = CHANGE_SCANS_SWEEP
+) -> dict[str, dict[str, Value]]:
     """The compared modes' parameters on top of a params file's ``values``: accumulation
-    (no clamping, no change detection), OctoMap's clamping, and change detection with the
-    file's change_scans (or the table's default when the file has it off)."""
-    change_scans = int(values["change_scans"]) or DEFAULT_CHANGE_SCANS
+    (no clamping, no change detection), OctoMap's clamping, and change detection with each
+    change_scans of ``sweep``."""
     plain = values | {"clamp": False, "change_scans": 0}
     return {
         "accumulate": plain,
         "clamp": plain | OCTOMAP_CLAMP,
-        f"detect (change_scans {change_scans})": plain | {"change_scans": change_scans},
+        **{f"detect {n}": plain | {"change_scans": n} for n in sweep},
     }
-
-
-DEFAULT_CHANGE_SCANS = 5
 
 
 @dataclass(frozen=True)
@@ -254,14 +260,19 @@ def params_files(share: Callable[..., Path | None]) -> dict[str, dict[str, Value
 
 
 def run(
-    files: dict[str, dict[str, Value]], histories: tuple[int, ...], log: Callable[[str], None]
+    files: dict[str, dict[str, Value]],
+    histories: tuple[int, ...],
+    log: Callable[[str], None],
+    recordings_dirs: tuple[Path, Path] | None = None,
 ) -> dict[str, Any]:
-    """Item 8 for each params file: adaptation after each history, people, cost."""
+    """Item 8 for each params file: adaptation after each history, people, cost; and with
+    ``recordings_dirs`` (the shared CARMEN logs' and robot bags' folders, when there) the
+    static quality of STATIC_PARAMS's modes on every recording (static_quality)."""
     results: dict[str, Any] = {"histories": list(histories), "scans_after": SCANS_AFTER}
-    recordings = {}
+    rooms = {}
     for history in histories:
         log(f"   simulating the changing room ({history} scans of history) ...")
-        recordings[history] = room_recording(history)
+        rooms[history] = room_recording(history)
     log("   simulating people walking through a corridor ...")
     people = people_recording()
     for file_name, values in files.items():
@@ -269,7 +280,7 @@ def run(
         for mode, mode_values in modes(values).items():
             log(f"   {file_name}: {mode} ...")
             per_file[mode] = {
-                "adaptation": {str(h): adaptation(recordings[h], h, mode_values) for h in histories},
+                "adaptation": {str(h): adaptation(rooms[h], h, mode_values) for h in histories},
                 "people": people_traces(people, mode_values),
             }
         base = per_file["accumulate"]["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
@@ -277,7 +288,32 @@ def run(
             cost = mode_result["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
             mode_result["cost_ratio"] = round(cost / base, 3)
         results[file_name] = per_file
+    if recordings_dirs is not None and STATIC_PARAMS in files:
+        table = held_out_table(modes(files[STATIC_PARAMS]), *recordings_dirs, log)
+        results["static"] = {"params": STATIC_PARAMS, "recordings": static_quality(table)}
     return results
+
+
+def static_quality(table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """recordings.held_out_table with each mode's verdict against accumulation's
+    (STATIC_TARGETS) on the raw and the filtered map: ``meets`` per map."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for recording, by_mode in table.items():
+        base = by_mode["accumulate"]
+        out[recording] = {}
+        for mode, maps in by_mode.items():
+            meets = {}
+            for label, score in maps.items():
+                if label == "changed_cells":
+                    continue
+                reference = base[label]
+                meets[label] = (
+                    score["hit_rate"] >= reference["hit_rate"] + STATIC_TARGETS["hit_rate"]
+                    and score["blocked_rate"] <= STATIC_TARGETS["blocked_rate"] * reference["blocked_rate"]
+                    and score["log_loss"] <= STATIC_TARGETS["log_loss"] * reference["log_loss"]
+                )
+            out[recording][mode] = maps | {"meets": meets}
+    return out
 
 
 def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -285,6 +321,9 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
     kind of change takes to show (raw / filtered), people's traces and the cost ratio."""
     rows = []
     for file_name, per_file in results.items():
+        if file_name == "static":
+            rows += static_rows(per_file)
+            continue
         if not isinstance(per_file, dict) or "accumulate" not in per_file:
             continue
         for mode, item in per_file.items():
@@ -306,6 +345,22 @@ def table_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
                     "<= 1.15",
                 )
             )
+    return rows
+
+
+def static_rows(static: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """Rows of the static quality: per recording and mode, hit / blocked / log-loss of
+    the raw and the filtered map, and whether they meet the targets."""
+    rows = []
+    for recording, by_mode in static["recordings"].items():
+        for mode, maps in by_mode.items():
+            cells = []
+            for label, meets in maps["meets"].items():
+                score = maps[label]
+                numbers = f"{score['hit_rate']:.3f} / {score['blocked_rate']:.4f} / {score['log_loss']:.4f}"
+                cells.append(f"{label} {numbers}{'' if meets else ' (misses)'}")
+            label = f"8. held-out hit / blocked / log-loss, {recording}, {mode} ({static['params']})"
+            rows.append((label, "; ".join(cells), "hit -0.01, blocked 1.1x, log-loss 1.05x"))
     return rows
 
 

@@ -1,7 +1,7 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
-              [--scale-out BAGS] [--changes HISTORIES]
+              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR]
 
 Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
 per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
@@ -14,8 +14,10 @@ logs in ``--datasets`` (when present); 7. with ``--scale-out BAGS`` (`make bench
 mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 and 2 worker
 processes, and the speed-up (bench_cluster); 8. with ``--changes 600,6000`` (`make bench`), a
 changing world after each history of scans, for accumulation, OctoMap's clamping and
-change detection side by side (bench.changes). ``--numpy`` uses the numpy reference path
-instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
+change detection at several change_scans side by side, and their held-out quality on the
+shared logs (``--datasets``) and robot bags (``--rosbags``) when there (bench.changes).
+``--numpy`` uses the numpy reference path instead of the compiled kernels. Writes
+DIR/bench.json, DIR/bench.md and DIR/bench.svg.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ from .scans import RESOLUTION, hokuyo_scans
 DEFAULT_DATASETS = Path("../shared/datasets")
 """The shared CARMEN logs, beside the checkout the benchmark is run from (as `make bench` does)."""
 DEFAULT_CREF = Path("../shared/cref")
+DEFAULT_ROSBAGS = Path("../shared/rosbags")
+"""The shared robot recordings (*/*.bag), for item 8's static quality."""
 TARGETS = {
     "filtered_scans_per_s": 400.0,
     "filter_cost_ratio": 1.5,
@@ -117,7 +121,8 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         log(f"8. a changing world after {', '.join(map(str, args.changes))} scans of history ...")
         from ..bags.replay import package_share  # the shipped params files, as mrf_replay finds them
 
-        results["changes"] = changes.run(changes.params_files(package_share), args.changes, log)
+        shared = (args.datasets, args.rosbags) if args.datasets.is_dir() or args.rosbags.is_dir() else None
+        results["changes"] = changes.run(changes.params_files(package_share), args.changes, log, shared)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
 
@@ -251,6 +256,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--datasets", type=Path, default=DEFAULT_DATASETS,
         help="CARMEN logs, */*.log.gz (default ../shared/datasets)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--rosbags", type=Path, default=DEFAULT_ROSBAGS,
+        help="robot bags, */*.bag, for item 8's static quality (default ../shared/rosbags)",
     )  # fmt: skip
     parser.add_argument("--numpy", action="store_true", help="the numpy reference path, not numba")
     parser.add_argument(

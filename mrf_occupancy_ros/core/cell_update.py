@@ -50,8 +50,8 @@ FLAT_LAYERS = (
 )  # fmt: skip
 """The layers compiled.apply_cells updates, in its argument order."""
 NEAR_HIT_CELLS = 1
-"""A miss within this many cells of one of the scan's hits leaves a cell's contradiction
-count as it is (changed_sum)."""
+"""A miss within this many cells of one of the scan's hits never counts as a removal
+(changed_sum)."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
 
 
@@ -141,22 +141,21 @@ def changed_sum(
     (compiled.apply_cells does the same per cell).
 
     Change detection (change_scans N > 0): an update contradicts a cell whose L has the
-    other sign: a hit in a cell the map holds free, or a miss in a cell it holds occupied.
-    A miss within NEAR_HIT_CELLS of a hit of the same scan says nothing either way (a beam
-    through a surface beside the scan's own hits on it is the pose's or the range's error:
-    the beams through a removed obstacle end far behind it) and leaves the count as it is.
-    The count of consecutive contradicting updates grows by one, and falls to 0 with any
-    other update; the N-th in a row makes the cell forget what came before them: L = N * D
-    (all N updates are the same D, l_free or l_occ), however long the history was. Then,
-    with clamping, L is clipped to the rule's bounds."""
+    other sign: a hit in a cell the map holds free, or a miss in a cell it holds occupied
+    with no hit of the same scan within NEAR_HIT_CELLS of it (a beam through a surface
+    beside the scan's own hits on it is the pose's or the range's error: the beams through
+    a removed obstacle end far behind it). The count of consecutive contradicting updates
+    grows by one, and falls to 0 with any other update; the N-th in a row makes the cell
+    forget what came before them: L = N * D (all N updates are the same D, l_free or
+    l_occ), however long the history was. Then, with clamping, L is clipped to the rule's
+    bounds."""
     delta = cells.delta
     forgotten = 0
     if rule.change_scans:
-        asked = (delta < 0) & ((old > 0) | (counts > 0))
-        beside = np.zeros(old.size, dtype=bool)
-        beside[asked] = near_hits(cells, np.flatnonzero(asked))
-        contradicts = ((old > 0) & (delta < 0) & ~beside) | ((old < 0) & (delta > 0))
-        counted = np.where(contradicts, counts + np.uint8(1), np.where(beside, counts, np.uint8(0)))
+        removed = (old > 0) & (delta < 0)
+        removed[removed] = ~near_hits(cells, np.flatnonzero(removed))
+        contradicts = removed | ((old < 0) & (delta > 0))
+        counted = np.where(contradicts, counts + np.uint8(1), np.uint8(0))
         forget = counted >= rule.change_scans
         forgotten = int(np.count_nonzero(forget))
         counts[...] = np.where(forget, np.uint8(0), counted)

@@ -293,12 +293,10 @@ def apply_cells(
                 forget = False
                 count = 0
                 if change_scans > 0:  # cell_update.changed_sum
-                    beside = False
-                    if update < 0 and (old > 0 or contradictions[cell] > 0):
-                        beside = _near_hit(hits, index[i], width, height, near_hit_cells)
-                    if beside:
-                        count = contradictions[cell]
-                    elif (old > 0 and update < 0) or (old < 0 and update > 0):
+                    removed = old > 0 and update < 0
+                    if removed and _near_hit(hits, index[i], width, height, near_hit_cells):
+                        removed = False
+                    if removed or (old < 0 and update > 0):
                         count = contradictions[cell] + 1
                     forget = count >= change_scans
                     contradictions[cell] = 0 if forget else count

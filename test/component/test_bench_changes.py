@@ -20,9 +20,10 @@ def test_history_scans_repeat_and_the_change_comes_after_them(room):
 
 def test_detection_shows_each_change_within_change_scans(room):
     values = defaults() | {"change_scans": 3}
-    modes = changes.modes(values)
-    assert list(modes) == ["accumulate", "clamp", "detect (change_scans 3)"]
-    detect = changes.adaptation(room, 30, modes["detect (change_scans 3)"])
+    modes = changes.modes(values, sweep=(3, 5))
+    assert list(modes) == ["accumulate", "clamp", "detect 3", "detect 5"]
+    assert [modes[name]["change_scans"] for name in modes] == [0, 0, 3, 5]
+    detect = changes.adaptation(room, 30, modes["detect 3"])
     accumulate = changes.adaptation(room, 30, modes["accumulate"])
     for kind in changes.CHANGE_KINDS:
         assert detect[kind]["cells"] >= 18  # the closed door: its 18-cell face

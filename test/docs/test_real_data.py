@@ -19,9 +19,10 @@ from pathlib import Path
 
 import pytest
 
+from mrf_occupancy_ros.bench.recordings import log_source, scores, split_map
 from mrf_occupancy_ros.files.params import load_params_file
 from support.paths import DATASETS, needs
-from tools.heldout_maps import log_source, scores, split_map, wins
+from tools.heldout_maps import wins
 from tools.real_data import DEFAULT_PARAMS, evaluate
 
 # dataset: (endpoints on occupied raw, filtered), (occupied cells raw, filtered), (free share raw, filtered)
