@@ -179,12 +179,10 @@ def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> 
     change, its cells, the observing scans counted after each scan since the change
     (``observing``), and per map the observing scans until RIGHT_SHARE of its cells read
     right (None: not within the window) and the share right after each scan
-    (``<map>_shares``); and the milliseconds of insert_scan per history scan."""
+    (``<map>_shares``)."""
     mapper = OnlineMapper(mapper_config(values))
-    started = time.perf_counter()
     for i in range(history):
         mapper.insert_scan(recording.scan(i), recording.poses[i])
-    seconds_per_scan = (time.perf_counter() - started) / history
     world = recording.world
     window = WorldWindow(world.base)
     masks = {
@@ -207,7 +205,7 @@ def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> 
                 cells |= change.mask
             observing[kind] += bool((now & cells).any())
             counts[kind].append(observing[kind])
-    result: dict[str, Any] = {"insert_ms_per_scan": 1000.0 * seconds_per_scan}
+    result: dict[str, Any] = {}
     for kind, changes in masks.items():
         want = np.full(seen.shape, -2, dtype=np.int8)  # -2: not a cell of this change
         for change in changes.values():
@@ -259,13 +257,31 @@ def params_files(share: Callable[..., Path | None]) -> dict[str, dict[str, Value
     return found
 
 
+def cost_ratios(
+    scans: list[tuple[LaserScan, Pose2D]], variants: dict[str, dict[str, Value]], rounds: int = 3
+) -> dict[str, float]:
+    """Seconds of insert_scan of each variant over ``rounds`` passes of ``scans``, as a ratio
+    to the first variant's: every scan goes to every variant's mapper in turn, the order
+    rotating from scan to scan, so a load that comes and goes weighs on all alike."""
+    mappers = [OnlineMapper(mapper_config(values)) for values in variants.values()]
+    seconds = np.zeros(len(mappers))
+    for step, (scan, pose) in enumerate(scans * rounds):
+        for k in np.roll(np.arange(len(mappers)), step):
+            started = time.perf_counter()
+            mappers[k].insert_scan(scan, pose)
+            seconds[k] += time.perf_counter() - started
+    return {name: round(float(seconds[k] / seconds[0]), 3) for k, name in enumerate(variants)}
+
+
 def run(
     files: dict[str, dict[str, Value]],
     histories: tuple[int, ...],
     log: Callable[[str], None],
+    cost_scans: list[tuple[LaserScan, Pose2D]],
     recordings_dirs: tuple[Path, Path] | None = None,
 ) -> dict[str, Any]:
-    """Item 8 for each params file: adaptation after each history, people, cost; and with
+    """Item 8 for each params file: adaptation after each history, people, and the cost per
+    scan on ``cost_scans`` (cost_ratios); and with
     ``recordings_dirs`` (the shared CARMEN logs' and robot bags' folders, when there) the
     static quality of STATIC_PARAMS's modes on every recording (static_quality)."""
     results: dict[str, Any] = {"histories": list(histories), "scans_after": SCANS_AFTER}
@@ -283,10 +299,9 @@ def run(
                 "adaptation": {str(h): adaptation(rooms[h], h, mode_values) for h in histories},
                 "people": people_traces(people, mode_values),
             }
-        base = per_file["accumulate"]["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
-        for mode_result in per_file.values():
-            cost = mode_result["adaptation"][str(histories[-1])]["insert_ms_per_scan"]
-            mode_result["cost_ratio"] = round(cost / base, 3)
+        log(f"   {file_name}: cost per scan of each mode ...")
+        for mode, ratio in cost_ratios(cost_scans, modes(values)).items():
+            per_file[mode]["cost_ratio"] = ratio
         results[file_name] = per_file
     if recordings_dirs is not None and STATIC_PARAMS in files:
         table = held_out_table(modes(files[STATIC_PARAMS]), *recordings_dirs, log)

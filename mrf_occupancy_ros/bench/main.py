@@ -122,7 +122,8 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         from ..bags.replay import package_share  # the shipped params files, as mrf_replay finds them
 
         shared = (args.datasets, args.rosbags) if args.datasets.is_dir() or args.rosbags.is_dir() else None
-        results["changes"] = changes.run(changes.params_files(package_share), args.changes, log, shared)
+        files = changes.params_files(package_share)
+        results["changes"] = changes.run(files, args.changes, log, workload.scans, shared)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
 

@@ -41,3 +41,11 @@ def test_detection_shows_each_change_within_change_scans(room):
         "8. x.yaml, accumulate: cost per scan, ratio to accumulation",
     ]
     assert rows[1][1] == "0.50 % / 0.00 %" and rows[2][1] == "1.05"
+
+
+def test_cost_ratios_time_every_variant_on_the_same_scans(room):
+    scans = [(room.scan(i), room.poses[i]) for i in range(10)]
+    variants = {"a": defaults(), "b": defaults() | {"change_scans": 3}, "c": defaults()}
+    ratios = changes.cost_ratios(scans, variants, rounds=1)
+    assert list(ratios) == ["a", "b", "c"] and ratios["a"] == 1.0
+    assert all(0.2 < ratio < 5.0 for ratio in ratios.values())
