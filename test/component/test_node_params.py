@@ -281,6 +281,10 @@ def test_output_and_sync_parameters_change_live(launch: Launcher) -> None:
     assert node.pipeline.source.mount == Pose2D(0.3, 0.0, -0.5)
     assert (node.pipeline.source.tolerance, node.pipeline.sync.max_scan_wait) == (0.05, 1.5)
     assert 200_000_000 in [timer.timer_period_ns for timer in node.timers]
+    before = snapshot(node.mapper)
+    assert harness.set_parameters("mrf_mapper", change_scans=6)[0].successful  # the maps stay
+    assert node.mapper.config.change_scans == node.mapper.rule.change_scans == 6
+    assert snapshot(node.mapper) == before
     assert not node.internal_errors
 
 
@@ -294,6 +298,7 @@ BAD_VALUES = [
     ("resolution", 0.2, "resolution is read-only: set it at start"),
     ("map_frame", "", "map_frame is read-only: set it at start"),
     ("sigma2", 1, "type"),  # an integer for a double
+    ("change_scans", 101, "range"),
 ]
 
 
