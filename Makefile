@@ -20,7 +20,7 @@ INTERFACES := $(shell find interfaces -type f -not -name '*.md')
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: run test lint setup clean figures real-data sensor-model bench soak fuzz filtering
+.PHONY: run test lint setup clean figures change-figure real-data sensor-model bench soak fuzz filtering
 
 setup: $(STAMP)
 
@@ -48,6 +48,10 @@ test: $(STAMP) lint
 
 figures: $(STAMP)
 	$(BIN)/python -m tools.replay_report docs
+
+# docs/figures/door_closing.png (README, "When the world changes"): about 25 s.
+change-figure: $(STAMP)
+	$(BIN)/python -m tools.change_figure docs
 
 # docs/real_data, and the checks of whole real logs too long for `make test` (pytest -m real_data).
 real-data: $(STAMP)

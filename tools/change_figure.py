@@ -1,0 +1,95 @@
+"""The README's figure of a changing world: docs/figures/door_closing.png.
+
+    python -m tools.change_figure [DOCS_DIR]
+
+Maps mrf_bench item 8's changing room (bench.changes.room_recording: HISTORY scans of the
+room as it was, then the doorway in the partition closes, the box is taken away and the
+cabinet moves) with config/real_lidar.yaml in three modes (bench.changes.modes:
+accumulation, OctoMap's clamping, change detection with change_scans CHANGE_SCANS), once
+per mode, and draws one row per mode: the raw maps, then the filtered maps, just before
+the change and MOMENTS scans after it, cropped to the box, the partition and its door.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mrf_occupancy_ros.bags.replay import package_share
+from mrf_occupancy_ros.bench.changes import LAYERS, Recording, WorldWindow, modes, room_recording
+from mrf_occupancy_ros.core.mapper import OnlineMapper
+from mrf_occupancy_ros.evaluation.truth import World
+from mrf_occupancy_ros.files.figures import panel_grid
+from mrf_occupancy_ros.files.map_io import write_png
+from mrf_occupancy_ros.files.params import Value, load_params_file, mapper_config
+
+HISTORY = 600
+"""Scans of history before the change."""
+MOMENTS = (0, 5, 20)
+"""Scans after the change at which the maps are drawn (0: just before it)."""
+CHANGE_SCANS = 10
+CROP = (2.5, 2.5, 9.5, 5.5)
+"""x0, y0, x1, y1 (m, the world's frame) drawn: the box, the partition and its door."""
+ZOOM = 2
+"""Pixels per cell."""
+
+
+def snapshots(
+    recording: Recording, history: int, values: dict[str, Value], moments: tuple[int, ...] = MOMENTS
+) -> dict[str, list[dict[str, np.ndarray]]]:
+    """Per mode, the raw and filtered maps over the world's grid (int8 OccupancyGrid values)
+    after ``history`` + each of the sorted ``moments`` scans, from one mapping."""
+    window = WorldWindow(recording.world.base)
+    out = {}
+    for mode, mode_values in modes(values | {"change_scans": CHANGE_SCANS}).items():
+        mapper = OnlineMapper(mapper_config(mode_values))
+        inserted, taken = 0, []
+        for moment in moments:
+            for i in range(inserted, history + moment):
+                mapper.insert_scan(recording.scan(i), recording.poses[i])
+            inserted = history + moment
+            taken.append({name: window.values(mapper, layer) for name, layer in LAYERS.items()})
+        out[mode] = taken
+    return out
+
+
+def crop_slices(world: World, crop: tuple[float, float, float, float] = CROP) -> tuple[slice, slice]:
+    """Row and column slices of the world's grid covering ``crop`` (m)."""
+    x0, y0, x1, y1 = (round((v - o) / world.resolution) for v, o in zip(crop, world.origin * 2, strict=True))
+    return slice(y0, y1), slice(x0, x1)
+
+
+def panel_label(layer: str, moment: int) -> str:
+    return f"{layer}, before" if moment == 0 else f"{layer}, +{moment} scans"
+
+
+def door_figure(
+    recording: Recording, history: int, values: dict[str, Value], moments: tuple[int, ...] = MOMENTS
+) -> np.ndarray:
+    """The grey image: one row per mode, the raw maps at ``moments`` then the filtered ones."""
+    rows, cols = crop_slices(recording.world.base)
+    maps = snapshots(recording, history, values, moments)
+    grid = [[snap[name][rows, cols] for name in LAYERS for snap in taken] for taken in maps.values()]
+    labels = [[panel_label(name, moment) for name in LAYERS for moment in moments]] * len(maps)
+    return panel_grid(grid, labels, recording.world.base.resolution, ZOOM, titles=list(maps))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    docs = Path(argv[0] if argv else "docs")
+    params = package_share("config", "real_lidar.yaml")
+    if params is None:
+        raise SystemExit(
+            "change_figure: config/real_lidar.yaml is not in the source tree or AMENT_PREFIX_PATH"
+        )
+    (docs / "figures").mkdir(parents=True, exist_ok=True)
+    image = door_figure(room_recording(HISTORY), HISTORY, load_params_file(params))
+    path = write_png(docs / "figures" / "door_closing.png", image)
+    print(f"change_figure: wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
