@@ -15,7 +15,8 @@ mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 an
 processes, and the speed-up (bench_cluster); 8. with ``--changes 600,6000`` (`make bench`), a
 changing world after each history of scans, for accumulation, OctoMap's clamping and
 change detection side by side (bench.changes). ``--numpy`` uses the numpy reference path
-instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg.
+instead of the compiled kernels. Writes DIR/bench.json, DIR/bench.md and DIR/bench.svg, and
+with ``--changes`` DIR/changes.svg (item 8: share of each change's cells right, by mode).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from ..errors import LiveError
 from . import changes, cluster, core, native
 from .live import live
 from .plot import write_plot
+from .plot_changes import write_changes_plot
 from .scans import RESOLUTION, hokuyo_scans
 
 DEFAULT_DATASETS = Path("../shared/datasets")
@@ -284,8 +286,12 @@ def main(argv: list[str] | None = None) -> None:
     (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out / "bench.md").write_text(table(results))
     write_plot(args.out / "bench.svg", results)
+    written = "bench.md and bench.svg"
+    if "changes" in results:
+        write_changes_plot(args.out / "changes.svg", results["changes"])
+        written = "bench.md, bench.svg and changes.svg"
     print(table(results))
-    print(f"wrote {args.out / 'bench.json'}, bench.md and bench.svg")
+    print(f"wrote {args.out / 'bench.json'}, {written}")
 
 
 if __name__ == "__main__":

@@ -67,7 +67,8 @@ def panels(results: dict[str, Any]) -> list[tuple[str, list[Bar], float | None]]
     return out
 
 
-def _text(x: float, y: float, text: str, anchor: str = "start", weight: str = "normal") -> str:
+def svg_text(x: float, y: float, text: str, anchor: str = "start", weight: str = "normal") -> str:
+    """An SVG text element at (``x``, ``y``) px, 12 px sans-serif."""
     return (
         f'<text x="{x:.1f}" y="{y:.1f}" text-anchor="{anchor}" font-weight="{weight}" '
         f'font-family="sans-serif" font-size="12">{escape(text)}</text>'
@@ -79,7 +80,7 @@ def svg(results: dict[str, Any]) -> str:
     parts, y = [], 24.0
     machine = results["machine"]
     parts.append(
-        _text(
+        svg_text(
             10,
             y,
             f"mrf_bench on {machine['cpu']}, {machine['cores']} cores ({results['engine']})",
@@ -89,18 +90,18 @@ def svg(results: dict[str, Any]) -> str:
     y += 16
     for title, bars, target in panels(results):
         y += 14
-        parts.append(_text(10, y, title, weight="bold"))
+        parts.append(svg_text(10, y, title, weight="bold"))
         y += 8
         scale = max([value for _, value in bars] + [target or 0.0]) or 1.0
         top = y
         for k, (label, value) in enumerate(bars):
             length = PLOT_WIDTH * value / scale
-            parts.append(_text(LABEL_WIDTH - 8, y + BAR_HEIGHT - 5, label, anchor="end"))
+            parts.append(svg_text(LABEL_WIDTH - 8, y + BAR_HEIGHT - 5, label, anchor="end"))
             parts.append(
                 f'<rect x="{LABEL_WIDTH}" y="{y:.1f}" width="{length:.1f}" height="{BAR_HEIGHT}" '
                 f'fill="{COLOURS[k % 2]}"/>'
             )
-            parts.append(_text(LABEL_WIDTH + length + 4, y + BAR_HEIGHT - 5, f"{value:g}"))
+            parts.append(svg_text(LABEL_WIDTH + length + 4, y + BAR_HEIGHT - 5, f"{value:g}"))
             y += BAR_HEIGHT + GAP
         if target is not None:
             x = LABEL_WIDTH + PLOT_WIDTH * target / scale
@@ -108,13 +109,17 @@ def svg(results: dict[str, Any]) -> str:
                 f'<line x1="{x:.1f}" y1="{top - 3:.1f}" x2="{x:.1f}" y2="{y - GAP + 3:.1f}" '
                 f'stroke="#c0392b" stroke-width="2" stroke-dasharray="4 3"/>'
             )
-            parts.append(_text(x, top - 5, f"target {target:g}", anchor="middle"))
+            parts.append(svg_text(x, top - 5, f"target {target:g}", anchor="middle"))
         y += 6
-    height = y + 10
+    return document(WIDTH, y + 10, parts)
+
+
+def document(width: float, height: float, parts: list[str]) -> str:
+    """An SVG document of ``width`` x ``height`` px holding ``parts`` on white."""
     body = "\n".join(parts)
     return (
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height:.0f}" '
-        f'viewBox="0 0 {WIDTH} {height:.0f}">\n'
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0f}" height="{height:.0f}" '
+        f'viewBox="0 0 {width:.0f} {height:.0f}">\n'
         f'<rect width="100%" height="100%" fill="white"/>\n{body}\n</svg>\n'
     )
 
