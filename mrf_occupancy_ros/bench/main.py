@@ -1,7 +1,7 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
-              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR]
+              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR] [--only-changes]
 
 Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
 per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
@@ -17,8 +17,9 @@ changing world after each history of scans, for accumulation, OctoMap's clamping
 change detection at several change_scans side by side, and their held-out quality on the
 shared logs (``--datasets``) and robot bags (``--rosbags``) when there (bench.changes).
 ``--numpy`` uses the numpy reference path instead of the compiled kernels. Writes
-DIR/bench.json, DIR/bench.md and DIR/bench.svg, and with ``--changes`` DIR/changes.svg
-(item 8: share of each change's cells right, by mode).
+DIR/bench.json, DIR/bench.md and DIR/bench.svg, and with ``--changes`` item 8 on its own
+too: DIR/changes.json, changes.md and changes.svg (the share of each change's cells right,
+by mode); ``--only-changes`` runs item 8 alone.
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ DEFAULT_DATASETS = Path("../shared/datasets")
 """The shared CARMEN logs, beside the checkout the benchmark is run from (as `make bench` does)."""
 DEFAULT_CREF = Path("../shared/cref")
 DEFAULT_ROSBAGS = Path("../shared/rosbags")
+DEFAULT_HISTORIES = (600, 6000)
+"""Item 8's histories (scans before the change) with --only-changes and no --changes."""
 """The shared robot recordings (*/*.bag), for item 8's static quality."""
 TARGETS = {
     "filtered_scans_per_s": 400.0,
@@ -120,14 +123,20 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         log(f"7. scale-out: {args.scale_out} office bags in-process and on 1 and 2 Dask workers ...")
         results["scale_out"] = cluster.scale_out(args.scale_out, log=log)
     if args.changes:
-        log(f"8. a changing world after {', '.join(map(str, args.changes))} scans of history ...")
-        from ..bags.replay import package_share  # the shipped params files, as mrf_replay finds them
-
-        shared = (args.datasets, args.rosbags) if args.datasets.is_dir() or args.rosbags.is_dir() else None
-        files = changes.params_files(package_share)
-        results["changes"] = changes.run(files, args.changes, log, workload.scans, shared)
+        results["changes"] = changes_item(args, workload, log)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
+
+
+def changes_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
+    """Item 8 (bench.changes) after args.changes' histories, the shipped params files found
+    as mrf_replay finds them, the static quality on the shared recordings when there."""
+    from ..bags.replay import package_share
+
+    log(f"8. a changing world after {', '.join(map(str, args.changes))} scans of history ...")
+    shared = (args.datasets, args.rosbags) if args.datasets.is_dir() or args.rosbags.is_dir() else None
+    files = changes.params_files(package_share)
+    return changes.run(files, args.changes, log, workload.scans, shared)
 
 
 def native_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
@@ -277,6 +286,10 @@ def main(argv: list[str] | None = None) -> None:
         "--changes", type=_histories, default=(), metavar="HISTORIES",
         help="8. a changing world after each history (scans, comma-separated; make bench: 600,6000)",
     )  # fmt: skip
+    parser.add_argument(
+        "--only-changes", action="store_true",
+        help="run item 8 alone (histories of --changes, default 600,6000): changes.json, .md and .svg",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     bad_scale_out = args.scale_out < 0 or args.scale_out == 1
     if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0 or bad_scale_out:
@@ -292,16 +305,31 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as error:
         print(f"mrf_bench: cannot create {args.out}: {error}", file=sys.stderr)
         sys.exit(2)
-    results = run(args, lambda message: print(message, file=sys.stderr))
+    log = lambda message: print(message, file=sys.stderr)  # noqa: E731
+    if args.only_changes:
+        args.changes = args.changes or DEFAULT_HISTORIES
+        results = {"machine": machine(), "changes": changes_item(args, hokuyo_scans(args.scans), log)}
+        write_changes(args.out, results)
+        return
+    results = run(args, log)
     (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out / "bench.md").write_text(table(results))
     write_plot(args.out / "bench.svg", results)
-    written = "bench.md and bench.svg"
-    if "changes" in results:
-        write_changes_plot(args.out / "changes.svg", results["changes"])
-        written = "bench.md, bench.svg and changes.svg"
     print(table(results))
-    print(f"wrote {args.out / 'bench.json'}, {written}")
+    print(f"wrote {args.out / 'bench.json'}, bench.md and bench.svg")
+    if "changes" in results:
+        write_changes(args.out, results)
+
+
+def write_changes(out: Path, results: dict[str, Any]) -> None:
+    """Item 8 on its own: changes.json (with the machine), changes.md and changes.svg."""
+    (out / "changes.json").write_text(json.dumps(results, indent=2) + "\n")
+    rows = [("item", "measured", "target"), *changes.table_rows(results["changes"])]
+    lines = [f"| {' | '.join(row)} |" for row in rows]
+    lines.insert(1, "|---|---|---|")
+    (out / "changes.md").write_text("\n".join(lines) + "\n")
+    write_changes_plot(out / "changes.svg", results["changes"])
+    print(f"wrote {out / 'changes.json'}, changes.md and changes.svg")
 
 
 if __name__ == "__main__":
