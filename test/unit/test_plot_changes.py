@@ -14,16 +14,23 @@ SVG = "{http://www.w3.org/2000/svg}"
 MODES = ("accumulate", "clamp", "detect 10")
 
 
+PEOPLE = {"crossed_cells": 100, "raw_occupied_share": 0.0, "filtered_occupied_share": 0.0}
+
+
 def adaptation(scale: float) -> dict:
     """Four scans after the change, of which the second observes nothing: 0, 5, 5, 10 observing."""
     kind = {"cells": 18, "observing": [0, 5, 5, 10], "raw": None, "filtered": None}
     kind |= {"raw_shares": [0.0, 0.5 * scale, 0.5 * scale, scale], "filtered_shares": [0.0, 0.25, 0.25, 0.5]}
-    return dict.fromkeys(CHANGE_KINDS, kind) | {"insert_ms_per_scan": 1.0, "changed_cells": 0}
+    return dict.fromkeys(CHANGE_KINDS, kind) | {"changed_cells": 0}
 
 
 def results() -> dict:
     per_mode = {
-        mode: {"adaptation": {"60": adaptation(0.5), "600": adaptation(1.0)}, "people": {}, "cost_ratio": 1.0}
+        mode: {
+            "adaptation": {"60": adaptation(0.5), "600": adaptation(1.0)},
+            "people": PEOPLE,
+            "cost_ratio": 1.0,
+        }
         for mode in MODES
     }
     return {"histories": [60, 600], "scans_after": 4, "first.yaml": per_mode, "second.yaml": per_mode}
