@@ -305,7 +305,8 @@ def _topic_choice(
     pose: StreamSurvey,
     scans: ScanTimes,
 ) -> PoseChoice:
-    fixed = options.fixed_frame or (pose.frames[0] if pose.frames else options.preferred_fixed_frame)
+    named = pose.frames[0] if pose.frames and pose.frames[0] else None  # an unnamed frame names none
+    fixed = options.fixed_frame or named or options.preferred_fixed_frame
     if options.fixed_frame and pose.frames and pose.frames != (fixed,):
         raise ReplayError(f"{survey.path}: {pose.topic} is in {', '.join(pose.frames)}, not {fixed}")
     base = (

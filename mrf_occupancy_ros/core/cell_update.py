@@ -53,6 +53,7 @@ NEAR_HIT_CELLS = 1
 """A miss within this many cells of one of the scan's hits never counts as a removal
 (changed_sum)."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
+_NO_ORIGIN = np.empty(0, np.float64)  # compiled.apply_cells' origin of a scan without one
 
 
 @dataclass(frozen=True)
@@ -133,18 +134,25 @@ class UpdateRule:
 
 
 def changed_sum(
-    old: np.ndarray, cells: ScanCells, counts: np.ndarray, rule: UpdateRule
+    old: np.ndarray,
+    cells: ScanCells,
+    counts: np.ndarray,
+    rule: UpdateRule,
+    in_front: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """(new L, the change actually made, cells that forgot their past), in float32, for
     the cells of ``cells`` with L ``old``; ``counts`` (uint8, the cells' contradiction
-    counts) is updated in place. The one per-cell rule of the numpy engine
+    counts) is updated in place; ``in_front`` (in_front_of_structure) marks the hits just in
+    front of standing structure (None: none). The one per-cell rule of the numpy engine
     (compiled.apply_cells does the same per cell).
 
     Change detection (change_scans N > 0): an update contradicts a cell whose L has the
-    other sign: a hit in a cell the map holds free, or a miss in a cell it holds occupied
-    with no hit of the same scan within NEAR_HIT_CELLS of it (a beam through a surface
-    beside the scan's own hits on it is the pose's or the range's error: the beams through
-    a removed obstacle end far behind it). The count of consecutive contradicting updates
+    other sign, unless the pose's or the range's error of a cell explains it: a hit in a
+    cell the map holds free counts unless the cell behind it along the beam holds
+    occupied (a wall seen a cell nearer; a new obstacle has free space behind it), a miss
+    in a cell it holds occupied unless a hit of the same scan lies within NEAR_HIT_CELLS
+    of it (a beam through a surface beside the scan's own hits on it; the beams through a
+    removed obstacle end far behind it). The count of consecutive contradicting updates
     grows by one, and falls to 0 with any other update; the N-th in a row makes the cell
     forget what came before them: L = N * D (all N updates are the same D, l_free or
     l_occ), however long the history was. Then, with clamping, L is clipped to the rule's
@@ -154,7 +162,8 @@ def changed_sum(
     if rule.change_scans:
         removed = (old > 0) & (delta < 0)
         removed[removed] = ~near_hits(cells, np.flatnonzero(removed))
-        contradicts = removed | ((old < 0) & (delta > 0))
+        added = (old < 0) & (delta > 0)
+        contradicts = removed | (added if in_front is None else added & ~in_front)
         counted = np.where(contradicts, counts + np.uint8(1), np.uint8(0))
         forget = counted >= rule.change_scans
         forgotten = int(np.count_nonzero(forget))
@@ -168,6 +177,31 @@ def changed_sum(
         return old + delta, delta, forgotten
     new = np.clip(old + delta, rule.clamp[0], rule.clamp[1])
     return new, new - old, forgotten
+
+
+def in_front_of_structure(cells: ScanCells, raw: np.ndarray, grid_box: CellBox) -> np.ndarray:
+    """Per cell of ``cells``: a hit (D > 0) in a cell L (the grid's 2-D raw layer, before the
+    scan) holds free, whose cell behind it, one cell on along the ray from the laser
+    (cells.origin) through its centre, holds L > 0. All False without an origin."""
+    front = np.zeros(cells.index.size, dtype=bool)
+    if cells.origin is None:
+        return front
+    values = raw.reshape(-1)
+    which = np.flatnonzero((cells.delta > 0) & (values[grid_index(cells, grid_box)] < 0))
+    if which.size == 0:
+        return front
+    box = cells.box
+    rows, cols = np.divmod(cells.index[which], box.x1 - box.x0)
+    centre_x, centre_y = (cols + box.x0) + 0.5, (rows + box.y0) + 0.5
+    dx, dy = centre_x - cells.origin[0], centre_y - cells.origin[1]
+    norm = np.sqrt(dx * dx + dy * dy)
+    safe = np.where(norm > 0.0, norm, 1.0)
+    behind_x = np.floor(centre_x + dx / safe).astype(np.int64) - grid_box.x0
+    behind_y = np.floor(centre_y + dy / safe).astype(np.int64) - grid_box.y0
+    height, width = raw.shape
+    inside = (norm > 0.0) & (behind_x >= 0) & (behind_x < width) & (behind_y >= 0) & (behind_y < height)
+    front[which] = inside & (values[np.where(inside, behind_y * width + behind_x, 0)] > 0)
+    return front
 
 
 def near_hits(cells: ScanCells, which: np.ndarray) -> np.ndarray:
@@ -226,8 +260,9 @@ def apply_cells(
     )
     flat_layers = tuple(_flat(layers[name]) for name in FLAT_LAYERS)
     switches, bounds = rule.switches_and_bounds()
+    origin = _NO_ORIGIN if cells.origin is None else np.asarray(cells.origin, dtype=np.float64)
     forgotten = kernels.apply_cells(
-        cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds
+        cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds, origin
     )
     trinary = rule.output_mode == OutputMode.TRINARY
     if not trinary:
@@ -250,7 +285,8 @@ def apply_cells_numpy(
     flat = grid_index(cells, grid_box)
     raw, contradictions = _flat(layers["raw"]), _flat(layers["contradictions"])
     counts = contradictions[flat]
-    new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule)
+    in_front = in_front_of_structure(cells, layers["raw"], grid_box) if rule.change_scans else None
+    new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule, in_front)
     contradictions[flat] = counts
     raw[flat] = new
     _flat(layers["observed"])[flat] = True
@@ -290,7 +326,9 @@ def apply_dense(
     raw = layers["raw"][rows, cols]
     seen = update.observed
     counts = layers["contradictions"][rows, cols][seen]
-    new, applied_seen, forgotten = changed_sum(raw[seen], ScanCells.of_update(update), counts, rule)
+    cells = ScanCells.of_update(update)
+    in_front = in_front_of_structure(cells, layers["raw"], grid_box) if rule.change_scans else None
+    new, applied_seen, forgotten = changed_sum(raw[seen], cells, counts, rule, in_front)
     layers["contradictions"][rows, cols][seen] = counts
     raw[seen] = new
     applied = np.zeros_like(update.delta)

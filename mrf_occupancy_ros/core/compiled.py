@@ -238,9 +238,39 @@ def _near_hit(hits: np.ndarray, cell: int, width: int, height: int, radius: int)
 
 
 @_jit
+def _in_front(
+    index: np.ndarray, delta: np.ndarray, geometry: tuple, raw: np.ndarray, origin: np.ndarray, enabled: bool
+) -> np.ndarray:
+    """Per cell of the scan, whether it is a hit in a cell L holds free with L > 0 in the
+    cell behind it along the ray from ``origin``, read before the scan changes L
+    (cell_update.in_front_of_structure, the same float operations)."""
+    front = np.zeros(index.size, dtype=np.bool_)
+    if not enabled or origin.size == 0:
+        return front
+    box_x0, box_y0, width, _, grid_x0, grid_y0, grid_width = geometry
+    grid_height = raw.size // grid_width
+    for i in range(index.size):
+        if delta[i] <= 0:
+            continue
+        row, col = index[i] // width, index[i] % width
+        if raw[(row + box_y0 - grid_y0) * grid_width + col + box_x0 - grid_x0] >= 0:
+            continue
+        centre_x, centre_y = (col + box_x0) + 0.5, (row + box_y0) + 0.5
+        dx, dy = centre_x - origin[0], centre_y - origin[1]
+        norm = math.sqrt(dx * dx + dy * dy)
+        if norm <= 0.0:
+            continue
+        behind_x = math.floor(centre_x + dx / norm) - grid_x0
+        behind_y = math.floor(centre_y + dy / norm) - grid_y0
+        if 0 <= behind_x < grid_width and 0 <= behind_y < grid_height:
+            front[i] = raw[behind_y * grid_width + behind_x] > 0
+    return front
+
+
+@_jit
 def apply_cells(
     index: np.ndarray, delta: np.ndarray, geometry: tuple, layers: tuple, kernel: np.ndarray,
-    switches: tuple, bounds: tuple,
+    switches: tuple, bounds: tuple, origin: np.ndarray,
 ) -> int:  # fmt: skip
     """Add D (float32, cells ascending in the box) to L and, with ``filter_enabled``,
     v_n (*) D to F (see the module docstring); the number of cells that forgot their past.
@@ -253,7 +283,8 @@ def apply_cells(
     grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
     ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells);
     ``bounds`` the float32 log-odds (clamp_min, clamp_max, occupied_above, free_below,
-    confident_above, seen_free_below, kept_floor).
+    confident_above, seen_free_below, kept_floor); ``origin`` the laser's position in
+    global cells (float64, empty if not known).
 
     One sweep over the target rows y. Source row y + r enters: its cells are added to L and
     their D kept dense in a ring of the 2r + 1 source rows around y (rows beyond the box
@@ -265,6 +296,7 @@ def apply_cells(
     filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells = switches
     forgotten = 0
     hits = index[delta > 0] if change_scans > 0 else index[:0]  # ascending, as index
+    in_front = _in_front(index, delta, geometry, raw, origin, change_scans > 0)
     clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below, kept_floor = bounds
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
     size = kernel.shape[0]
@@ -296,7 +328,7 @@ def apply_cells(
                     removed = old > 0 and update < 0
                     if removed and _near_hit(hits, index[i], width, height, near_hit_cells):
                         removed = False
-                    if removed or (old < 0 and update > 0):
+                    if removed or (old < 0 and update > 0 and not in_front[i]):
                         count = contradictions[cell] + 1
                     forget = count >= change_scans
                     contradictions[cell] = 0 if forget else count
@@ -625,8 +657,9 @@ def warm_up() -> None:
     layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy(), counts)
     bounds = (-one, one, one, -one, one, -one, one)
     apply_cells(
-        index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1), bounds
-    )
+        index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1), bounds,
+        np.array([0.5, 0.5]),
+    )  # fmt: skip
     dilated = dilated_cells(index, 3, 2, 1)
     edge_values(dilated, layer32, layer32, flags, 5, kernel, (one, one, -one, one, one))
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]

@@ -84,6 +84,7 @@ class ScanUpdate:
     box: CellBox
     delta: np.ndarray  # float32: l_occ, l_free or 0 per cell
     observed: np.ndarray  # bool: the scan says something about the cell
+    origin: np.ndarray | None = None  # (2,) the laser's position, global cells (None: not known)
 
 
 @dataclass(frozen=True)
@@ -94,12 +95,13 @@ class ScanCells:
     box: CellBox
     index: np.ndarray  # int64 flat indices into the box
     delta: np.ndarray  # float32 D of each cell: l_occ or l_free
+    origin: np.ndarray | None = None  # (2,) the laser's position, global cells (None: not known)
 
     @classmethod
     def of_update(cls, update: ScanUpdate) -> ScanCells:
         """The observed cells of a dense update (D must be 0 on the others)."""
         index = np.flatnonzero(update.observed)
-        return cls(update.box, index, update.delta.reshape(-1)[index])
+        return cls(update.box, index, update.delta.reshape(-1)[index], update.origin)
 
     def dense(self) -> ScanUpdate:
         """The same update as arrays over the box."""
@@ -108,7 +110,7 @@ class ScanCells:
         observed = np.zeros(shape, dtype=bool)
         delta.reshape(-1)[self.index] = self.delta
         observed.reshape(-1)[self.index] = True
-        return ScanUpdate(self.box, delta, observed)
+        return ScanUpdate(self.box, delta, observed, self.origin)
 
 
 def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: float) -> BeamEnds:
@@ -148,7 +150,7 @@ def rasterize(beams: BeamEnds, model: SensorModel) -> ScanUpdate:
     delta = np.zeros(rows * cols, dtype=np.float32)
     delta[free] = model.l_free
     delta[occupied] = model.l_occ  # occupied wins
-    return ScanUpdate(box, delta.reshape(rows, cols), free.reshape(rows, cols))
+    return ScanUpdate(box, delta.reshape(rows, cols), free.reshape(rows, cols), beams.origin)
 
 
 def scan_cells(beams: BeamEnds, model: SensorModel, kernels: ModuleType | None = None) -> ScanCells:
@@ -174,7 +176,8 @@ def scan_cells(beams: BeamEnds, model: SensorModel, kernels: ModuleType | None =
         kernels.walk_rays(*rays, 0, half, box.x0, box.y0, width, *bitmaps[:2])
         other.result()
         index, occupied = kernels.merged_cells(*bitmaps)
-    return ScanCells(box, index, np.where(occupied, np.float32(model.l_occ), np.float32(model.l_free)))
+    delta = np.where(occupied, np.float32(model.l_occ), np.float32(model.l_free))
+    return ScanCells(box, index, delta, beams.origin)
 
 
 def _batches(lengths: np.ndarray) -> list[slice]:

@@ -24,16 +24,18 @@ NS = 1_000_000_000
 T0_NS = 1_000 * NS
 
 frames = st.sampled_from(FRAMES)
+named = frames.filter(bool)  # a transform's frames: messages.transform_from_msg refuses an empty one
 stamps = st.lists(st.integers(-2, 200).map(lambda k: T0_NS + k * NS // 10 if k >= 0 else 0), max_size=30)
 offsets = st.none() | st.floats(-100.0, 100.0)
 
 
 @st.composite
 def surveys(draw: st.DrawFn) -> BagSurvey:
-    """A survey with random scans, poses and edges (each child one parent, loops allowed)."""
+    """A survey with random scans, poses and edges (each child one parent, loops allowed;
+    both frames of an edge named, as the survey keeps only transforms between named frames)."""
     edges: dict[str, EdgeSurvey] = {}
     for parent, child, static, times in draw(
-        st.lists(st.tuples(frames, frames, st.booleans(), stamps), max_size=8)
+        st.lists(st.tuples(named, named, st.booleans(), stamps), max_size=8)
     ):
         edge = edges[child] = EdgeSurvey(parent, child, static)
         for k, stamp in enumerate(times or [T0_NS]):
