@@ -49,6 +49,9 @@ FLAT_LAYERS = (
     "raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values", "contradictions",
 )  # fmt: skip
 """The layers compiled.apply_cells updates, in its argument order."""
+SETTLED_CHANGES = 2
+"""A cell holds settled free space when its L is below this many changes' worth of misses
+(SETTLED_CHANGES * change_scans * l_free): free before the last change it may have seen."""
 NEAR_HIT_CELLS = 1
 """A miss within this many cells of one of the scan's hits never counts as a removal
 (changed_sum)."""
@@ -66,6 +69,7 @@ class UpdateRule:
     filter_enabled: bool
     clamp: tuple[np.float32, np.float32] | None  # (clamp_min, clamp_max) of L
     change_scans: int  # contradicting observations after which a cell forgets; 0 = never
+    settled_free: np.float32  # L below this: free for longer than a change (2 N l_free)
     output_mode: OutputMode
     occupied_thresh: float
     free_thresh: float
@@ -81,6 +85,7 @@ class UpdateRule:
             filter_enabled=config.filter_enabled,
             clamp=None if bounds is None else (np.float32(bounds[0]), np.float32(bounds[1])),
             change_scans=config.change_scans,
+            settled_free=np.float32(SETTLED_CHANGES * config.change_scans * config.sensor.l_free),
             output_mode=output.output_mode,
             occupied_thresh=output.occupied_thresh,
             free_thresh=output.free_thresh,
@@ -120,7 +125,7 @@ class UpdateRule:
         )
         bounds = (
             clamp_min, clamp_max, gate.occupied_above, self.free_below,
-            gate.confident_above, gate.seen_free_below, gate.kept_floor,
+            gate.confident_above, gate.seen_free_below, gate.kept_floor, self.settled_free,
         )  # fmt: skip
         return switches, bounds
 
@@ -148,8 +153,9 @@ def changed_sum(
 
     Change detection (change_scans N > 0): an update contradicts a cell whose L has the
     other sign, unless the pose's or the range's error of a cell explains it: a hit in a
-    cell the map holds free counts unless the cell behind it along the beam holds
-    occupied (a wall seen a cell nearer; a new obstacle has free space behind it), a miss
+    cell the map holds free counts unless the cell is settled free space (SETTLED_CHANGES)
+    and the cell behind it along the beam holds occupied (a wall seen a cell nearer; a
+    new obstacle has free space behind it, a wall cell forgotten lately is not settled), a miss
     in a cell it holds occupied unless a hit of the same scan lies within NEAR_HIT_CELLS
     of it (a beam through a surface beside the scan's own hits on it; the beams through a
     removed obstacle end far behind it). The count of consecutive contradicting updates
@@ -179,15 +185,18 @@ def changed_sum(
     return new, new - old, forgotten
 
 
-def in_front_of_structure(cells: ScanCells, raw: np.ndarray, grid_box: CellBox) -> np.ndarray:
-    """Per cell of ``cells``: a hit (D > 0) in a cell L (the grid's 2-D raw layer, before the
-    scan) holds free, whose cell behind it, one cell on along the ray from the laser
-    (cells.origin) through its centre, holds L > 0. All False without an origin."""
+def in_front_of_structure(
+    cells: ScanCells, raw: np.ndarray, grid_box: CellBox, settled_free: np.float32
+) -> np.ndarray:
+    """Per cell of ``cells``: a hit (D > 0) in settled free space (L, the grid's 2-D raw
+    layer before the scan, below ``settled_free``) whose cell behind it, one cell on along
+    the ray from the laser (cells.origin) through its centre, holds L > 0. All False
+    without an origin."""
     front = np.zeros(cells.index.size, dtype=bool)
     if cells.origin is None:
         return front
     values = raw.reshape(-1)
-    which = np.flatnonzero((cells.delta > 0) & (values[grid_index(cells, grid_box)] < 0))
+    which = np.flatnonzero((cells.delta > 0) & (values[grid_index(cells, grid_box)] < settled_free))
     if which.size == 0:
         return front
     box = cells.box
@@ -285,7 +294,11 @@ def apply_cells_numpy(
     flat = grid_index(cells, grid_box)
     raw, contradictions = _flat(layers["raw"]), _flat(layers["contradictions"])
     counts = contradictions[flat]
-    in_front = in_front_of_structure(cells, layers["raw"], grid_box) if rule.change_scans else None
+    in_front = (
+        in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
+        if rule.change_scans
+        else None
+    )
     new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule, in_front)
     contradictions[flat] = counts
     raw[flat] = new
@@ -327,7 +340,11 @@ def apply_dense(
     seen = update.observed
     counts = layers["contradictions"][rows, cols][seen]
     cells = ScanCells.of_update(update)
-    in_front = in_front_of_structure(cells, layers["raw"], grid_box) if rule.change_scans else None
+    in_front = (
+        in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
+        if rule.change_scans
+        else None
+    )
     new, applied_seen, forgotten = changed_sum(raw[seen], cells, counts, rule, in_front)
     layers["contradictions"][rows, cols][seen] = counts
     raw[seen] = new

@@ -239,11 +239,12 @@ def _near_hit(hits: np.ndarray, cell: int, width: int, height: int, radius: int)
 
 @_jit
 def _in_front(
-    index: np.ndarray, delta: np.ndarray, geometry: tuple, raw: np.ndarray, origin: np.ndarray, enabled: bool
-) -> np.ndarray:
-    """Per cell of the scan, whether it is a hit in a cell L holds free with L > 0 in the
-    cell behind it along the ray from ``origin``, read before the scan changes L
-    (cell_update.in_front_of_structure, the same float operations)."""
+    index: np.ndarray, delta: np.ndarray, geometry: tuple, raw: np.ndarray, origin: np.ndarray,
+    settled_free: np.float32, enabled: bool,
+) -> np.ndarray:  # fmt: skip
+    """Per cell of the scan, whether it is a hit in settled free space (L below
+    ``settled_free``) with L > 0 in the cell behind it along the ray from ``origin``, read
+    before the scan changes L (cell_update.in_front_of_structure, the same float operations)."""
     front = np.zeros(index.size, dtype=np.bool_)
     if not enabled or origin.size == 0:
         return front
@@ -253,7 +254,7 @@ def _in_front(
         if delta[i] <= 0:
             continue
         row, col = index[i] // width, index[i] % width
-        if raw[(row + box_y0 - grid_y0) * grid_width + col + box_x0 - grid_x0] >= 0:
+        if not raw[(row + box_y0 - grid_y0) * grid_width + col + box_x0 - grid_x0] < settled_free:
             continue
         centre_x, centre_y = (col + box_x0) + 0.5, (row + box_y0) + 0.5
         dx, dy = centre_x - origin[0], centre_y - origin[1]
@@ -283,7 +284,7 @@ def apply_cells(
     grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
     ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells);
     ``bounds`` the float32 log-odds (clamp_min, clamp_max, occupied_above, free_below,
-    confident_above, seen_free_below, kept_floor); ``origin`` the laser's position in
+    confident_above, seen_free_below, kept_floor, settled_free); ``origin`` the laser's position in
     global cells (float64, empty if not known).
 
     One sweep over the target rows y. Source row y + r enters: its cells are added to L and
@@ -296,8 +297,17 @@ def apply_cells(
     filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells = switches
     forgotten = 0
     hits = index[delta > 0] if change_scans > 0 else index[:0]  # ascending, as index
-    in_front = _in_front(index, delta, geometry, raw, origin, change_scans > 0)
-    clamp_min, clamp_max, occupied_above, free_below, confident_above, seen_free_below, kept_floor = bounds
+    (
+        clamp_min,
+        clamp_max,
+        occupied_above,
+        free_below,
+        confident_above,
+        seen_free_below,
+        kept_floor,
+        settled_free,
+    ) = bounds
+    in_front = _in_front(index, delta, geometry, raw, origin, settled_free, change_scans > 0)
     starts = np.searchsorted(index, np.arange(height + 1) * width)  # first cell of each box row
     size = kernel.shape[0]
     radius = size // 2
@@ -655,7 +665,7 @@ def warm_up() -> None:
     kernel = np.full((3, 3), 0.1)
     counts = np.zeros(20, dtype=np.uint8)
     layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy(), counts)
-    bounds = (-one, one, one, -one, one, -one, one)
+    bounds = (-one, one, one, -one, one, -one, one, -one)
     apply_cells(
         index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1), bounds,
         np.array([0.5, 0.5]),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mrf_occupancy_ros.core import compiled
-from mrf_occupancy_ros.core.cell_update import UpdateRule, changed_sum, near_hits
+from mrf_occupancy_ros.core.cell_update import UpdateRule, changed_sum, in_front_of_structure, near_hits
 from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig
 from mrf_occupancy_ros.core.filtering import filter_map
 from mrf_occupancy_ros.core.grid import CellBox
@@ -204,3 +204,28 @@ def test_detection_makes_maps_order_dependent():
     assert not MapperConfig(change_scans=3).additive and not MapperConfig(clamp=True).additive
     with pytest.raises(ValueError, match="change_scans"):
         replace(MapperConfig(), change_scans=-1)
+
+
+def test_a_hit_in_front_of_standing_structure_is_no_new_obstacle():
+    """Laser at the origin, a row of cells along +x: a hit at x = 5 in settled free space
+    with an occupied cell behind it (x = 6) is a wall seen a cell nearer; with free space
+    behind it, or in a cell forgotten lately (not settled), it counts."""
+    box = CellBox(0, 0, 8, 1)
+    cells = ScanCells(box, np.array([5]), np.array([L_OCC], dtype=np.float32), np.array([0.5, 0.5]))
+    config = MapperConfig(change_scans=3)
+    settled = UpdateRule.of(config, config.filter.kernel()).settled_free
+    assert settled == np.float32(2 * 3 * L_FREE)
+    raw = np.zeros((1, 8), dtype=np.float32)
+    raw[0, 5], raw[0, 6] = -40.0, 30.0
+    assert in_front_of_structure(cells, raw, box, settled).tolist() == [True]
+    raw[0, 6] = -10.0  # free behind: a new obstacle
+    assert in_front_of_structure(cells, raw, box, settled).tolist() == [False]
+    raw[0, 5], raw[0, 6] = float(3 * L_FREE), 30.0  # forgotten lately: not settled
+    assert in_front_of_structure(cells, raw, box, settled).tolist() == [False]
+    no_origin = ScanCells(box, cells.index, cells.delta)
+    assert in_front_of_structure(no_origin, raw, box, settled).tolist() == [False]
+    old, counts = np.array([-40.0], dtype=np.float32), np.array([2], dtype=np.uint8)
+    changed_sum(old, cells, counts, rule(3), np.array([True]))
+    assert counts[0] == 0  # no contradiction: the run ends
+    new, _, forgotten = changed_sum(old, cells, np.array([2], dtype=np.uint8), rule(3), np.array([False]))
+    assert forgotten == 1 and new[0] == np.float32(3) * L_OCC  # the third hit in a row
