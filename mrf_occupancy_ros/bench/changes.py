@@ -123,20 +123,20 @@ def record(world: ChangingWorld, trajectory: Trajectory, times: np.ndarray, seed
 
 def room_recording(history: int) -> Recording:
     """The changing room with its change after ``history`` scans, and SCANS_AFTER scans
-    after it. Histories longer than HISTORY_CYCLE repeat its first HISTORY_CYCLE scans (the
-    robot paces the same line; the evidence grows as it would, simulated once)."""
-    change_time = 0.05 + (history - 0.5) / SCAN_RATE
+    after it. Histories longer than HISTORY_CYCLE repeat its HISTORY_CYCLE scans, ending
+    with its last (the robot paces the same line; the evidence grows as it would,
+    simulated once), so the scans after the change are the same whatever the history."""
+    simulated = min(history, HISTORY_CYCLE)
+    change_time = 0.05 + (simulated - 0.5) / SCAN_RATE
     world, trajectory = changing_room(
         change_time=change_time, duration=change_time + SCANS_AFTER / SCAN_RATE + 1
     )
-    before = 0.05 + np.arange(min(history, HISTORY_CYCLE)) / SCAN_RATE
+    before = 0.05 + np.arange(simulated) / SCAN_RATE
     after = change_time + (0.5 + np.arange(SCANS_AFTER)) / SCAN_RATE
-    simulated = record(world, trajectory, np.concatenate([before, after]))
-    order = np.concatenate([np.arange(history) % before.size, before.size + np.arange(SCANS_AFTER)])
-    times = np.concatenate([0.05 + np.arange(history) / SCAN_RATE, after])
-    return Recording(
-        world, times, [simulated.poses[i] for i in order], simulated.ranges[order], simulated.lidar
-    )
+    scans = record(world, trajectory, np.concatenate([before, after]))
+    order = np.concatenate([(np.arange(history) - history) % simulated, simulated + np.arange(SCANS_AFTER)])
+    times = scans.times[order]  # each repeated scan keeps the world time it was measured at
+    return Recording(world, times, [scans.poses[i] for i in order], scans.ranges[order], scans.lidar)
 
 
 class WorldWindow:

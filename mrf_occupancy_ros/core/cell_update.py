@@ -159,18 +159,23 @@ def changed_sum(
     in a cell it holds occupied unless a hit of the same scan lies within NEAR_HIT_CELLS
     of it (a beam through a surface beside the scan's own hits on it; the beams through a
     removed obstacle end far behind it). The count of consecutive contradicting updates
-    grows by one, and falls to 0 with any other update; the N-th in a row makes the cell
+    grows by one, and falls to 0 with any other update but one: a miss beside a hit in
+    settled free space keeps a running count (the face of a new obstacle, passed by a beam
+    that ends a cell behind it through range noise). The N-th in a row makes the cell
     forget what came before them: L = N * D (all N updates are the same D, l_free or
     l_occ), however long the history was. Then, with clamping, L is clipped to the rule's
     bounds."""
     delta = cells.delta
     forgotten = 0
     if rule.change_scans:
-        removed = (old > 0) & (delta < 0)
-        removed[removed] = ~near_hits(cells, np.flatnonzero(removed))
+        asked = (delta < 0) & ((old > 0) | (counts > 0))
+        beside = np.zeros(old.size, dtype=bool)
+        beside[asked] = near_hits(cells, np.flatnonzero(asked))
+        removed = (old > 0) & (delta < 0) & ~beside
         added = (old < 0) & (delta > 0)
         contradicts = removed | (added if in_front is None else added & ~in_front)
-        counted = np.where(contradicts, counts + np.uint8(1), np.uint8(0))
+        kept = beside & (old < rule.settled_free)  # a new obstacle's face seen through range noise
+        counted = np.where(contradicts, counts + np.uint8(1), np.where(kept, counts, np.uint8(0)))
         forget = counted >= rule.change_scans
         forgotten = int(np.count_nonzero(forget))
         counts[...] = np.where(forget, np.uint8(0), counted)

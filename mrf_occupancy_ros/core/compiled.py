@@ -335,11 +335,15 @@ def apply_cells(
                 forget = False
                 count = 0
                 if change_scans > 0:  # cell_update.changed_sum
-                    removed = old > 0 and update < 0
-                    if removed and _near_hit(hits, index[i], width, height, near_hit_cells):
-                        removed = False
-                    if removed or (old < 0 and update > 0 and not in_front[i]):
+                    beside = False
+                    if update < 0 and (old > 0 or contradictions[cell] > 0):
+                        beside = _near_hit(hits, index[i], width, height, near_hit_cells)
+                    if (old > 0 and update < 0 and not beside) or (
+                        old < 0 and update > 0 and not in_front[i]
+                    ):
                         count = contradictions[cell] + 1
+                    elif beside and old < settled_free:
+                        count = contradictions[cell]
                     forget = count >= change_scans
                     contradictions[cell] = 0 if forget else count
                     if forget:

@@ -83,10 +83,10 @@ def test_a_miss_beside_a_hit_of_the_same_scan_is_no_removal():
     counts = np.array([0, 0, 2, 0, 0], dtype=np.uint8)
     changed_sum(old, cells, counts, rule(3))
     assert counts.tolist() == [1, 1, 0, 0, 0]  # beside the hit: no removal, the run ends
-    old = np.full(5, -50.0, dtype=np.float32)  # free: misses agree, near or far; the hit counts
+    old = np.full(5, -50.0, dtype=np.float32)  # free: a far miss agrees, a near one keeps a count
     counts = np.array([2, 0, 2, 1, 0], dtype=np.uint8)
     changed_sum(old, cells, counts, rule(3))
-    assert counts.tolist() == [0, 0, 0, 2, 0]
+    assert counts.tolist() == [0, 0, 2, 2, 0]
 
 
 def moved_obstacle_scans(count: int, moved_after: int) -> list[tuple[LaserScan, Pose2D]]:
