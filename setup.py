@@ -31,7 +31,9 @@ setup(
     install_requires=[
         *("setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "mcap"),
         *("dask", "distributed"),  # mrf_replay --jobs / --scheduler (cluster.py)
+        *("matplotlib", "tqdm"),  # the tools' figures and progress bars (never the node's)
     ],
+    extras_require={"foxglove": ["foxglove-sdk"]},  # live view: foxglove_port, mrf_replay --foxglove
     zip_safe=True,
     maintainer="mrf_occupancy_ros maintainers",
     maintainer_email="maintainers@mrf-occupancy-ros.invalid",
