@@ -22,7 +22,9 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
+
+from tqdm import tqdm
 
 from ..core import engine
 from ..errors import BagError, MapCapacityError, ParamsError, ReplayError
@@ -63,30 +65,9 @@ def bundled_bag(name: str = DEFAULT_BAG, source_root: Path = SOURCE_ROOT) -> tup
     return bag, params
 
 
-class Progress:
-    """A progress bar of scans read, on a terminal, redrawn at most 10 times a second."""
-
-    def __init__(self, total: int, stream: TextIO, enabled: bool):
-        self.total = max(total, 1)
-        self.stream = stream
-        self.enabled = enabled
-        self.started = time.perf_counter()
-        self._drawn = 0.0
-
-    def __call__(self, done: int) -> None:
-        now = time.perf_counter()
-        if self.enabled and (now - self._drawn >= 0.1 or done >= self.total):
-            self._drawn = now
-            filled = min(30, 30 * done // self.total)
-            rate = done / max(now - self.started, 1e-9)
-            bar = "#" * filled + "." * (30 - filled)
-            self.stream.write(f"\r[{bar}] {done}/{self.total} scans  {rate:,.0f} scans/s")
-            self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+def scan_bar(total: int, no_progress: bool) -> tqdm:
+    """A bar of the scans read (count, rate, time left) on stderr, only if it is a terminal."""
+    return tqdm(total=total, unit="scan", file=sys.stderr, disable=no_progress or not sys.stderr.isatty())
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -299,12 +280,11 @@ def run(args: argparse.Namespace) -> int:
         summary, maps, truth, views = live_replay(plans, values, args, out)
         writing = summary["writing_seconds"]
     else:
-        show = sys.stderr.isatty() and not args.no_progress
-        progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
         period = timeline_period(args, values)
         timeline = out / "maps.mcap"
-        result = map_bags(plans, values, args.jobs, timeline, progress, period, scheduler=args.scheduler)
-        progress.close()
+        with scan_bar(sum(plan.scan_count for plan in plans), args.no_progress) as bar:
+            read = lambda done: bar.update(done - bar.n)  # noqa: E731 (map_bags counts the scans read)
+            result = map_bags(plans, values, args.jobs, timeline, read, period, scheduler=args.scheduler)
         for note in result.notes:
             print(f"mrf_replay: note: {note}", file=sys.stderr)
         tolerance = float(values["pose_tolerance"])

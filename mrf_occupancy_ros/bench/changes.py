@@ -38,6 +38,7 @@ from ..files.params import Value, load_params_file, mapper_config
 from ..sim.changes import ChangingWorld, changing_room, people_corridor
 from ..sim.lidar import ROOM_LIDAR, Lidar, measure, true_ranges
 from ..sim.worlds import Trajectory
+from .bars import Advance, Bars, no_advance, no_bars
 from .recordings import held_out_table
 
 SCAN_RATE = 10.0
@@ -46,6 +47,8 @@ SCANS_AFTER = 40
 """Scans simulated after a change (the window in which it must show)."""
 RIGHT_SHARE = 0.9
 """Share of a change's cells that must read right."""
+COST_ROUNDS = 3
+"""Passes of the scans whose cost per scan is measured."""
 PEOPLE_SETTLE_SCANS = 20
 """Scans after the last walker has gone at which people's traces are counted."""
 HISTORY_CYCLE = 600
@@ -174,15 +177,18 @@ class WorldWindow:
 LAYERS = {"raw": "raw_values", "filtered": "filtered_values"}
 
 
-def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> dict[str, Any]:
+def adaptation(
+    recording: Recording, history: int, values: dict[str, Value], advance: Advance = no_advance
+) -> dict[str, Any]:
     """Map the recording (its change after ``history`` scans) in one mode: per kind of
     change, its cells, the observing scans counted after each scan since the change
     (``observing``), and per map the observing scans until RIGHT_SHARE of its cells read
     right (None: not within the window) and the share right after each scan
-    (``<map>_shares``)."""
+    (``<map>_shares``). ``advance`` counts the scans mapped."""
     mapper = OnlineMapper(mapper_config(values))
     for i in range(history):
         mapper.insert_scan(recording.scan(i), recording.poses[i])
+        advance(1)
     world = recording.world
     window = WorldWindow(world.base)
     masks = {
@@ -197,6 +203,7 @@ def adaptation(recording: Recording, history: int, values: dict[str, Value]) -> 
         scan, pose = recording.scan(i), recording.poses[i]
         now = window.observed(mapper, recording.true_scan(i), pose)
         mapper.insert_scan(scan, pose)
+        advance(1)
         seen |= now
         snapshots.append({m: window.values(mapper, layer) for m, layer in LAYERS.items()})
         for kind, changes in masks.items():
@@ -230,12 +237,15 @@ def people_recording(duration: float = PEOPLE_DURATION) -> Recording:
     return record(world, trajectory, 0.05 + np.arange(scans) / SCAN_RATE)
 
 
-def people_traces(recording: Recording, values: dict[str, Value]) -> dict[str, Any]:
+def people_traces(
+    recording: Recording, values: dict[str, Value], advance: Advance = no_advance
+) -> dict[str, Any]:
     """The share of cells walkers crossed (free in the world) that read occupied
     PEOPLE_SETTLE_SCANS scans after the last one has gone, in the raw and filtered maps."""
     mapper = OnlineMapper(mapper_config(values))
     for i in range(recording.times.size):
         mapper.insert_scan(recording.scan(i), recording.poses[i])
+        advance(1)
     world = recording.world
     window = WorldWindow(world.base)
     crossed = world.people_cells(0.0, world.walkers_gone_at()) & ~world.base.occupied
@@ -258,7 +268,10 @@ def params_files(share: Callable[..., Path | None]) -> dict[str, dict[str, Value
 
 
 def cost_ratios(
-    scans: list[tuple[LaserScan, Pose2D]], variants: dict[str, dict[str, Value]], rounds: int = 3
+    scans: list[tuple[LaserScan, Pose2D]],
+    variants: dict[str, dict[str, Value]],
+    rounds: int = COST_ROUNDS,
+    advance: Advance = no_advance,
 ) -> dict[str, float]:
     """Seconds of insert_scan of each variant over ``rounds`` passes of ``scans``, as a ratio
     to the first variant's: every scan goes to every variant's mapper in turn, the order
@@ -270,6 +283,7 @@ def cost_ratios(
             started = time.perf_counter()
             mappers[k].insert_scan(scan, pose)
             seconds[k] += time.perf_counter() - started
+        advance(len(mappers))
     return {name: round(float(seconds[k] / seconds[0]), 3) for k, name in enumerate(variants)}
 
 
@@ -279,11 +293,13 @@ def run(
     log: Callable[[str], None],
     cost_scans: list[tuple[LaserScan, Pose2D]],
     recordings_dirs: tuple[Path, Path] | None = None,
+    bars: Bars = no_bars,
 ) -> dict[str, Any]:
     """Item 8 for each params file: adaptation after each history, people, and the cost per
     scan on ``cost_scans`` (cost_ratios); and with
     ``recordings_dirs`` (the shared CARMEN logs' and robot bags' folders, when there) the
-    static quality of STATIC_PARAMS's modes on every recording (static_quality)."""
+    static quality of STATIC_PARAMS's modes on every recording (static_quality); ``bars``
+    shows the scans the modes map."""
     results: dict[str, Any] = {"histories": list(histories), "scans_after": SCANS_AFTER}
     rooms = {}
     for history in histories:
@@ -291,18 +307,20 @@ def run(
         rooms[history] = room_recording(history)
     log("   simulating people walking through a corridor ...")
     people = people_recording()
-    for file_name, values in files.items():
-        per_file: dict[str, Any] = {}
-        for mode, mode_values in modes(values).items():
-            log(f"   {file_name}: {mode} ...")
-            per_file[mode] = {
-                "adaptation": {str(h): adaptation(rooms[h], h, mode_values) for h in histories},
-                "people": people_traces(people, mode_values),
-            }
-        log(f"   {file_name}: cost per scan of each mode ...")
-        for mode, ratio in cost_ratios(cost_scans, modes(values)).items():
-            per_file[mode]["cost_ratio"] = ratio
-        results[file_name] = per_file
+    per_mode = sum(r.times.size for r in rooms.values()) + people.times.size + COST_ROUNDS * len(cost_scans)
+    with bars(per_mode * sum(len(modes(values)) for values in files.values()), "8. modes") as advance:
+        for file_name, values in files.items():
+            per_file: dict[str, Any] = {}
+            for mode, mode_values in modes(values).items():
+                log(f"   {file_name}: {mode} ...")
+                per_file[mode] = {
+                    "adaptation": {str(h): adaptation(rooms[h], h, mode_values, advance) for h in histories},
+                    "people": people_traces(people, mode_values, advance),
+                }
+            log(f"   {file_name}: cost per scan of each mode ...")
+            for mode, ratio in cost_ratios(cost_scans, modes(values), advance=advance).items():
+                per_file[mode]["cost_ratio"] = ratio
+            results[file_name] = per_file
     if recordings_dirs is not None and STATIC_PARAMS in files:
         table = held_out_table(modes(files[STATIC_PARAMS]), *recordings_dirs, log)
         results["static"] = {"params": STATIC_PARAMS, "recordings": static_quality(table)}

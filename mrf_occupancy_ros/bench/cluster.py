@@ -36,6 +36,7 @@ from ..bags.mapping import map_bags
 from ..bags.plan import plan_bag
 from ..bags.replay import bundled_bag
 from ..files.params import load_params_file
+from .bars import Bars, no_bars
 
 BAG = "office"
 WORKERS = (1, 2)
@@ -53,9 +54,11 @@ def _load() -> list[float]:
     return [round(load, 2) for load in os.getloadavg()]
 
 
-def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = print) -> dict[str, Any]:
+def scale_out(
+    bags: int = 8, repeats: int = 3, log: Callable[[str], None] = print, bars: Bars = no_bars
+) -> dict[str, Any]:
     """Seconds to map ``bags`` office bags in-process and on 1 and 2 Dask workers, and the
-    speed-ups; see the module docstring."""
+    speed-ups; see the module docstring. ``bars`` shows the scans of the rounds."""
     from distributed import Client
 
     from ..bags.cluster import local_cluster
@@ -68,6 +71,7 @@ def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = prin
         for path in paths:
             shutil.copytree(bag, path)
         plans = [plan_bag(path) for path in paths]
+        scans = sum(plan.scan_count for plan in plans)
         reference = map_bags(plans[:1], values).mapper  # loads the kernels in this process
         times: dict[str, list[float]] = {"in_process": [], **{f"workers_{n}": [] for n in WORKERS}}
         with ExitStack() as stack:
@@ -78,15 +82,18 @@ def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = prin
                 with Client(cluster, set_as_default=False) as client:
                     client.run(_warm_up)
                 addresses[f"workers_{workers}"] = cluster.scheduler_address
+            advance = stack.enter_context(bars(repeats * len(times) * scans, "7. scale-out rounds"))
             for round_ in range(repeats):
                 log(f"7. mapping {bags} bags, round {round_ + 1} of {repeats} ...")
                 started = time.perf_counter()
                 reference = map_bags(plans, values, jobs=1).mapper
                 times["in_process"].append(time.perf_counter() - started)
+                advance(scans)
                 for name, address in addresses.items():
                     started = time.perf_counter()
                     mapper = map_bags(plans, values, scheduler=address).mapper
                     times[name].append(time.perf_counter() - started)
+                    advance(scans)
                     for layer in ("raw", "filtered", "observed", "filtered_known"):
                         np.testing.assert_array_equal(getattr(mapper, layer), getattr(reference, layer))
         log("7. --jobs 2 end to end (the embedded cluster started and stopped) ...")
@@ -95,7 +102,6 @@ def scale_out(bags: int = 8, repeats: int = 3, log: Callable[[str], None] = prin
         embedded = time.perf_counter() - started
     seconds = {name: statistics.median(runs) for name, runs in times.items()}
     best = {name: min(runs) for name, runs in times.items()}
-    scans = sum(plan.scan_count for plan in plans)
     return {
         "bags": bags,
         "bag": BAG,

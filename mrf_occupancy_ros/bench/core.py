@@ -31,6 +31,7 @@ from ..datasets.carmen import parse_log, read_lines
 from ..errors import CarmenError, Rejected
 from ..files.params import load_params_file, mapper_config
 from ..ros.ros_messages import map_metadata, occupancy_grid, time_msg
+from .bars import Advance, Bars, no_bars
 from .scans import BUILDING_SIZE, RESOLUTION, Workload
 
 Scans = Sequence[tuple[LaserScan, Pose2D]]
@@ -40,6 +41,8 @@ LARGE_MAP_SIZE = 400.0
 """Side (m) of the large map of the map-size comparison; the small one is the building."""
 EXACT_CHUNK = 16
 """Grid chunk of the pre-sized maps: their sides (cells) are multiples of it."""
+CELL_COUNT_SCANS = 20
+"""Item 1's cells per scan: the mean over the workload's first scans."""
 
 
 def new_mapper(config: MapperConfig, engine: Engine) -> OnlineMapper:
@@ -56,16 +59,21 @@ def run_seconds(mapper: OnlineMapper, scans: Scans) -> np.ndarray:
     return seconds
 
 
-def _timed_runs(mappers: dict[str, OnlineMapper], scans: Scans, repeats: int) -> dict[str, np.ndarray]:
+def _timed_runs(
+    mappers: dict[str, OnlineMapper], scans: Scans, repeats: int, advance: Advance
+) -> dict[str, np.ndarray]:
     """Per mapper ``name``: the total seconds of each run, and (``name_scans``) the seconds
-    of every scan of every run; the mappers' runs alternate."""
+    of every scan of every run; the mappers' runs alternate. ``advance`` gets each run's
+    scans: (1 + repeats) * len(mappers) * len(scans) in all."""
     for mapper in mappers.values():
         run_seconds(mapper, scans)  # the map now holds every scan: no growth while timed
+        advance(len(scans))
     totals: dict[str, list[float]] = {name: [] for name in mappers}
     per_scan: dict[str, list[np.ndarray]] = {name: [] for name in mappers}
     for _ in range(repeats):
         for name, mapper in mappers.items():
             seconds = run_seconds(mapper, scans)
+            advance(len(scans))
             totals[name].append(float(seconds.sum()))
             per_scan[name].append(seconds)
     return {name: np.array(totals[name]) for name in mappers} | {
@@ -77,27 +85,32 @@ def _rate(total_seconds: np.ndarray, scans: int) -> float:
     return scans / float(np.median(total_seconds))
 
 
-def throughput(workload: Workload, repeats: int, engine: Engine) -> dict[str, dict[str, float]]:
+def throughput(
+    workload: Workload, repeats: int, engine: Engine, bars: Bars = no_bars
+) -> dict[str, dict[str, float]]:
     """Item 1: scans/s of insert_scan with and without the filter, no-return clearing off and on."""
     results = {}
     n = len(workload.scans)
-    for clear in (False, True):
-        config = MapperConfig(resolution=RESOLUTION, sensor=SensorModel(clear_on_no_return=clear))
-        mappers = {
-            "filtered": new_mapper(config, engine),
-            "raw": new_mapper(replace(config, filter_enabled=False), engine),
-        }
-        runs = _timed_runs(mappers, workload.scans, repeats)
-        filtered, raw = _rate(runs["filtered"], n), _rate(runs["raw"], n)
-        results["clear_on_no_return" if clear else "no_clearing"] = {
-            "filtered_scans_per_s": round(filtered, 1),
-            "raw_scans_per_s": round(raw, 1),
-            "filter_cost_ratio": round(raw / filtered, 3),
-            "filtered_ms_p50": round(1e3 * float(np.median(runs["filtered_scans"])), 3),
-            "filtered_ms_p99": round(1e3 * float(np.percentile(runs["filtered_scans"], 99)), 3),
-            "raw_ms_p50": round(1e3 * float(np.median(runs["raw_scans"])), 3),
-            "cells_per_scan": round(_cells_per_scan(mappers["filtered"], workload.scans[:20]), 1),
-        }
+    counted = workload.scans[:CELL_COUNT_SCANS]
+    with bars(2 * (2 * (1 + repeats) * n + len(counted)), "1. per-scan update") as advance:
+        for clear in (False, True):
+            config = MapperConfig(resolution=RESOLUTION, sensor=SensorModel(clear_on_no_return=clear))
+            mappers = {
+                "filtered": new_mapper(config, engine),
+                "raw": new_mapper(replace(config, filter_enabled=False), engine),
+            }
+            runs = _timed_runs(mappers, workload.scans, repeats, advance)
+            filtered, raw = _rate(runs["filtered"], n), _rate(runs["raw"], n)
+            results["clear_on_no_return" if clear else "no_clearing"] = {
+                "filtered_scans_per_s": round(filtered, 1),
+                "raw_scans_per_s": round(raw, 1),
+                "filter_cost_ratio": round(raw / filtered, 3),
+                "filtered_ms_p50": round(1e3 * float(np.median(runs["filtered_scans"])), 3),
+                "filtered_ms_p99": round(1e3 * float(np.percentile(runs["filtered_scans"], 99)), 3),
+                "raw_ms_p50": round(1e3 * float(np.median(runs["raw_scans"])), 3),
+                "cells_per_scan": round(_cells_per_scan(mappers["filtered"], counted), 1),
+            }
+            advance(len(counted))
     return results
 
 
@@ -111,15 +124,18 @@ def _square_box(side_m: float) -> CellBox:
     return CellBox(centre - half, centre - half, centre + half, centre + half)
 
 
-def map_size(workload: Workload, repeats: int, engine: Engine) -> dict[str, float | list[int]]:
+def map_size(
+    workload: Workload, repeats: int, engine: Engine, bars: Bars = no_bars
+) -> dict[str, float | list[int]]:
     """Item 2: per-scan time in a 40 m x 40 m map and in a 400 m x 400 m one (same scans),
     and item 5: bytes per cell of the whole mapper state of the large map."""
     config = MapperConfig(resolution=RESOLUTION, max_cells=200_000_000, grow_chunk=EXACT_CHUNK)
     small, large = new_mapper(config, engine), new_mapper(config, engine)
     small.grid.ensure(_square_box(BUILDING_SIZE).dilated(small.radius))
     large.grid.ensure(_square_box(LARGE_MAP_SIZE))
-    runs = _timed_runs({"small": small, "large": large}, workload.scans, repeats)
     n = len(workload.scans)
+    with bars(2 * (1 + repeats) * n, "2. map size") as advance:
+        runs = _timed_runs({"small": small, "large": large}, workload.scans, repeats, advance)
     small_ms, large_ms = 1e3 * float(np.median(runs["small"])) / n, 1e3 * float(np.median(runs["large"])) / n
     rows, cols = large.shape
     state = large.grid.nbytes + large.kernel.nbytes
@@ -168,7 +184,9 @@ def publishing(workload: Workload, repeats: int, engine: Engine) -> dict[str, fl
     }
 
 
-def real_logs(datasets: Path, engine: Engine, log: Callable[[str], None]) -> dict[str, dict[str, float]]:
+def real_logs(
+    datasets: Path, engine: Engine, log: Callable[[str], None], bars: Bars = no_bars
+) -> dict[str, dict[str, float]]:
     """Item 6: each CARMEN log of ``datasets`` (``*/*.log.gz``) replayed through insert_scan
     with config/real_lidar.yaml; parsing is timed apart from mapping."""
     params = package_share("config", "real_lidar.yaml")
@@ -187,19 +205,21 @@ def real_logs(datasets: Path, engine: Engine, log: Callable[[str], None]) -> dic
             continue
         parsed = time.perf_counter()
         mapper, rejected = new_mapper(config, engine), 0
-        for carmen_scan in scans:
-            scan = LaserScan(
-                carmen_scan.ranges,
-                carmen_scan.angle_min,
-                carmen_scan.angle_max,
-                carmen_scan.angle_increment,
-                0.0,  # as carmen_import writes them
-                carmen_scan.range_max,
-            )
-            try:
-                mapper.insert_scan(scan, carmen_scan.laser_pose)
-            except Rejected:
-                rejected += 1
+        with bars(len(scans), f"6. {path.parent.name}") as advance:
+            for carmen_scan in scans:
+                scan = LaserScan(
+                    carmen_scan.ranges,
+                    carmen_scan.angle_min,
+                    carmen_scan.angle_max,
+                    carmen_scan.angle_increment,
+                    0.0,  # as carmen_import writes them
+                    carmen_scan.range_max,
+                )
+                try:
+                    mapper.insert_scan(scan, carmen_scan.laser_pose)
+                except Rejected:
+                    rejected += 1
+                advance(1)
         mapped = time.perf_counter() - parsed
         results[path.parent.name] = {
             "scans": len(scans),

@@ -34,6 +34,7 @@ from ..errors import LiveError
 from ..ros.qos import DIAGNOSTICS_DEPTH, RELIABLE_QOS
 from ..ros.ros_messages import time_msg
 from ..ros.session import RosSession
+from .bars import Bars, no_bars
 
 DOMAIN_ID = 95
 RATE = 40.0
@@ -78,8 +79,11 @@ def _pose_message(pose: Pose2D) -> PoseStamped:
     )
 
 
-def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str, float | int | str]:
-    """Feed the node ``seconds`` of scans at RATE Hz (cycling through ``scans``)."""
+def live(
+    scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float, bars: Bars = no_bars
+) -> dict[str, float | int | str]:
+    """Feed the node ``seconds`` of scans at RATE Hz (cycling through ``scans``); ``bars``
+    shows the scans published."""
     os.environ.update(live_environment())  # before rclpy.init: this process talks on DOMAIN_ID too
     with tempfile.TemporaryFile(mode="w+") as log:
         node_process = subprocess.Popen(
@@ -91,7 +95,7 @@ def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str,
         )
         session = RosSession()
         try:
-            return _publish(node_process, log, session, scans, seconds)
+            return _publish(node_process, log, session, scans, seconds, bars)
         finally:
             session.close()
             node_process.send_signal(signal.SIGINT)
@@ -108,6 +112,7 @@ def _publish(
     session: RosSession,
     scans: Sequence[tuple[LaserScan, Pose2D]],
     seconds: float,
+    bars: Bars,
 ) -> dict[str, float | int | str]:
     node = session.create_node("mrf_bench_live")
     newest: dict[str, str] = {}
@@ -130,14 +135,16 @@ def _publish(
     messages = [(_scan_message(scan), _pose_message(pose)) for scan, pose in scans]
     count = round(seconds * RATE)
     cpu_start, started = cpu_seconds(node_process.pid), time.monotonic()
-    for k in range(count):
-        while (wait := started + k / RATE - time.monotonic()) > 0:
-            session.spin_once(wait)
-        scan_msg, pose_msg = messages[k % len(messages)]
-        stamp = time_msg(time.time_ns())
-        pose_msg.header.stamp = scan_msg.header.stamp = stamp
-        pose_pub.publish(pose_msg)
-        scan_pub.publish(scan_msg)
+    with bars(count, f"4. live {RATE:g} Hz") as advance:
+        for k in range(count):
+            while (wait := started + k / RATE - time.monotonic()) > 0:
+                session.spin_once(wait)
+            scan_msg, pose_msg = messages[k % len(messages)]
+            stamp = time_msg(time.time_ns())
+            pose_msg.header.stamp = scan_msg.header.stamp = stamp
+            pose_pub.publish(pose_msg)
+            scan_pub.publish(scan_msg)
+            advance(1)
     elapsed = time.monotonic() - started
     cpu = cpu_seconds(node_process.pid) - cpu_start
     deadline = time.monotonic() + DRAIN_TIMEOUT

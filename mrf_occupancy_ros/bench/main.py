@@ -1,7 +1,7 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
-              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR] [--only-changes]
+              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR] [--only-changes] [--no-progress]
 
 Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
 per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
@@ -19,7 +19,8 @@ shared logs (``--datasets``) and robot bags (``--rosbags``) when there (bench.ch
 ``--numpy`` uses the numpy reference path instead of the compiled kernels. Writes
 DIR/bench.json, DIR/bench.md and DIR/bench.svg, and with ``--changes`` item 8 on its own
 too: DIR/changes.json, changes.md and changes.svg (the share of each change's cells right,
-by mode); ``--only-changes`` runs item 8 alone.
+by mode); ``--only-changes`` runs item 8 alone. On a terminal, items 1, 2, 4, 6, 7 and 8 show a
+bar of their scans on stderr (``--no-progress``: none).
 """
 
 from __future__ import annotations
@@ -32,14 +33,19 @@ import signal
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from tqdm import tqdm
 
 from ..core import compiled
 from ..core.modes import Engine
 from ..errors import LiveError
 from . import changes, cluster, core, native
+from .bars import Advance, Bars
 from .live import live
 from .plot import write_plot
 from .plot_changes import write_changes_plot
@@ -90,7 +96,20 @@ def machine() -> dict[str, Any]:
     }
 
 
-def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
+def scan_bars(no_progress: bool) -> Bars:
+    """Bars of an item's scans (count, rate, time left) on stderr, only if it is a terminal;
+    each is cleared when its item ends."""
+    disable = no_progress or not sys.stderr.isatty()
+
+    @contextmanager
+    def open_bar(total: int, what: str) -> Iterator[Advance]:
+        with tqdm(total=total, desc=what, unit="scan", file=sys.stderr, disable=disable, leave=False) as bar:
+            yield bar.update
+
+    return open_bar
+
+
+def run(args: argparse.Namespace, log: Any, bars: Bars) -> dict[str, Any]:
     """Every item; returns the results (also what bench.json holds)."""
     engine = Engine.NUMBA if compiled.AVAILABLE and not args.numpy else Engine.NUMPY
     started = time.perf_counter()
@@ -106,29 +125,29 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     log("0. beside the C reference mapper and OctoMap, on the same scans ...")
     results["native"] = native_item(args, workload, log)
     log("1. per-scan update, filter on and off ...")
-    results["throughput"] = core.throughput(workload, args.repeats, engine)
+    results["throughput"] = core.throughput(workload, args.repeats, engine, bars)
     log("2. and 5. map size and memory ...")
-    results["map_size"] = core.map_size(workload, args.repeats, engine)
+    results["map_size"] = core.map_size(workload, args.repeats, engine, bars)
     log("3. building OccupancyGrid messages ...")
     results["publishing"] = core.publishing(workload, max(args.repeats, 5), engine)
     log("6. real logs ...")
-    results["real_data"] = core.real_logs(args.datasets, engine, log)
+    results["real_data"] = core.real_logs(args.datasets, engine, log, bars)
     if args.live_seconds > 0:
         log(f"4. the node fed 40 Hz scans for {args.live_seconds:g} s ...")
         try:
-            results["live"] = live(workload.scans, args.live_seconds)
+            results["live"] = live(workload.scans, args.live_seconds, bars)
         except LiveError as error:
             results["live"] = {"error": str(error)}
     if args.scale_out:
         log(f"7. scale-out: {args.scale_out} office bags in-process and on 1 and 2 Dask workers ...")
-        results["scale_out"] = cluster.scale_out(args.scale_out, log=log)
+        results["scale_out"] = cluster.scale_out(args.scale_out, log=log, bars=bars)
     if args.changes:
-        results["changes"] = changes_item(args, workload, log)
+        results["changes"] = changes_item(args, workload, log, bars)
     results["benchmark_s"] = round(time.perf_counter() - started, 1)
     return results
 
 
-def changes_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
+def changes_item(args: argparse.Namespace, workload: Any, log: Any, bars: Bars) -> dict[str, Any]:
     """Item 8 (bench.changes) after args.changes' histories, the shipped params files found
     as mrf_replay finds them, the static quality on the shared recordings when there."""
     from ..bags.replay import package_share
@@ -136,7 +155,7 @@ def changes_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str,
     log(f"8. a changing world after {', '.join(map(str, args.changes))} scans of history ...")
     shared = (args.datasets, args.rosbags) if args.datasets.is_dir() or args.rosbags.is_dir() else None
     files = changes.params_files(package_share)
-    return changes.run(files, args.changes, log, workload.scans, shared)
+    return changes.run(files, args.changes, log, workload.scans, shared, bars)
 
 
 def native_item(args: argparse.Namespace, workload: Any, log: Any) -> dict[str, Any]:
@@ -290,6 +309,7 @@ def main(argv: list[str] | None = None) -> None:
         "--only-changes", action="store_true",
         help="run item 8 alone (histories of --changes, default 600,6000): changes.json, .md and .svg",
     )  # fmt: skip
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     args = parser.parse_args(argv)
     bad_scale_out = args.scale_out < 0 or args.scale_out == 1
     if args.scans < 1 or args.repeats < 1 or args.live_seconds < 0 or bad_scale_out:
@@ -305,13 +325,14 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as error:
         print(f"mrf_bench: cannot create {args.out}: {error}", file=sys.stderr)
         sys.exit(2)
-    log = lambda message: print(message, file=sys.stderr)  # noqa: E731
+    log = lambda message: tqdm.write(message, file=sys.stderr)  # noqa: E731 (above a bar, if one is shown)
+    bars = scan_bars(args.no_progress)
     if args.only_changes:
         args.changes = args.changes or DEFAULT_HISTORIES
-        results = {"machine": machine(), "changes": changes_item(args, hokuyo_scans(args.scans), log)}
+        results = {"machine": machine(), "changes": changes_item(args, hokuyo_scans(args.scans), log, bars)}
         write_changes(args.out, results)
         return
-    results = run(args, log)
+    results = run(args, log, bars)
     (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out / "bench.md").write_text(table(results))
     write_plot(args.out / "bench.svg", results)

@@ -1,6 +1,6 @@
 """``mrf_import_carmen``: convert a CARMEN laser log into a rosbag2.
 
-    mrf_import_carmen LOG[.gz] OUT_BAG [--storage mcap|sqlite3] [--no-return-above M]
+    mrf_import_carmen LOG[.gz] OUT_BAG [--storage mcap|sqlite3] [--no-return-above M] [--no-progress]
 
 Each laser line becomes ``/scan`` (sensor_msgs/LaserScan, frame ``laser``, the log's field
 of view, stamps from the log) and ``/pose`` (geometry_msgs/PoseStamped of the laser, frame
@@ -19,6 +19,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
 from ..bags.typestore import pose_stamped
 from ..bags.writer import STORAGES, BagWriter
 from ..errors import BagError, CarmenError
@@ -35,8 +37,11 @@ class ImportResult:
     no_return_above: float
 
 
-def import_log(log: CarmenLog, out: str | Path, storage: str = "mcap", source: str = "") -> ImportResult:
+def import_log(
+    log: CarmenLog, out: str | Path, storage: str = "mcap", source: str = "", progress: bool = False
+) -> ImportResult:
     """Write the scans and laser poses of ``log`` to the new bag ``out``; raises BagError.
+    With ``progress``, a bar of the scans written (count, rate, time left) goes to stderr.
 
     The bag is written beside ``out`` and renamed into place when complete, so a failed
     import leaves nothing behind.
@@ -47,7 +52,7 @@ def import_log(log: CarmenLog, out: str | Path, storage: str = "mcap", source: s
     custom = {"mrf_import_carmen": source} if source else None
     try:
         with BagWriter(staging, storage, custom_data=custom) as bag:
-            for scan in log.scans:
+            for scan in tqdm(log.scans, unit="scan", file=sys.stderr, disable=not progress):
                 stamp = round(scan.stamp * NS)
                 pose = scan.laser_pose
                 bag.write(
@@ -80,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         metavar="M",
         help="readings above M metres are no-return (default: the log's largest reading)",
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     args = parser.parse_args(argv)
     try:
         if args.out.exists():
@@ -87,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         log = parse_log(read_lines(args.log), args.no_return_above)
         if not log.scans:
             raise CarmenError(f"{args.log} has no usable laser lines")
-        result = import_log(log, args.out, args.storage, source=args.log.name)
+        progress = sys.stderr.isatty() and not args.no_progress
+        result = import_log(log, args.out, args.storage, args.log.name, progress)
     except (CarmenError, BagError, OSError) as error:
         print(f"mrf_import_carmen: {args.log}: {error}", file=sys.stderr)
         return 2

@@ -6,9 +6,11 @@ import gzip
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from mrf_occupancy_ros.bench.live import cpu_seconds
 from mrf_occupancy_ros.bench.scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
 from mrf_occupancy_ros.core.modes import Engine
 from support.paths import CREF, needs
+from support.terminal import bar_totals, on_screen, run_module
 
 
 @pytest.fixture(scope="module")
@@ -57,13 +60,18 @@ def test_publishing_builds_4000_by_4000_maps(workload):
     assert result["build_both_ms"] > 0.0 and result["serialize_both_ms"] > 0.0
 
 
-def test_real_logs_are_replayed(tmp_path):
-    folder = tmp_path / "tiny"
-    folder.mkdir()
+def write_tiny_log(datasets):
+    """datasets/tiny/tiny.log.gz: 5 scans of 181 beams."""
+    folder = datasets / "tiny"
+    folder.mkdir(parents=True)
     beams = " ".join(["2.0"] * 181)
     odometry = [f"{0.1 * k} 0.0 0.0 {0.1 * k} 0.0 0.0" for k in range(5)]  # stamps from 1 s: 0 is malformed
     lines = [f"FLASER 181 {beams} {odom} {k + 1}.0 host {k + 1}.0" for k, odom in enumerate(odometry)]
     (folder / "tiny.log.gz").write_bytes(gzip.compress("\n".join(lines).encode()))
+
+
+def test_real_logs_are_replayed(tmp_path):
+    write_tiny_log(tmp_path)
     result = bench_core.real_logs(tmp_path, engine=Engine.NUMBA, log=print)
     assert set(result) == {"tiny"}
     assert result["tiny"]["scans"] == 5 and result["tiny"]["beams"] == 181 and result["tiny"]["rejected"] == 0
@@ -146,7 +154,53 @@ def test_the_command_writes_json_markdown_and_svg(tmp_path, capsys):
     )
     svg = ElementTree.parse(out / "bench.svg").getroot()
     assert svg.tag.endswith("svg") and len(svg.findall("{http://www.w3.org/2000/svg}rect")) > 8
-    assert "wrote" in capsys.readouterr().out
+    captured = capsys.readouterr()  # stderr not a terminal: no bar
+    assert "wrote" in captured.out and "\r" not in captured.out + captured.err
+
+
+class CountingBars:
+    """Bars that keep each one's total and the scans it was advanced by, by description."""
+
+    def __init__(self):
+        self.counts = {}
+
+    @contextmanager
+    def __call__(self, total, what):
+        self.counts[what] = [0, total]
+
+        def advance(scans):
+            self.counts[what][0] += scans
+
+        yield advance
+
+
+def test_each_items_bar_ends_at_its_total(workload, tmp_path):
+    bars = CountingBars()
+    write_tiny_log(tmp_path)
+    bench_core.throughput(workload, repeats=2, engine=Engine.NUMBA, bars=bars)
+    bench_core.map_size(workload, repeats=1, engine=Engine.NUMBA, bars=bars)
+    bench_core.real_logs(tmp_path, engine=Engine.NUMBA, log=print, bars=bars)
+    assert bars.counts == {"1. per-scan update": [56, 56], "2. map size": [16, 16], "6. tiny": [5, 5]}
+
+
+def test_long_items_show_a_bar_of_their_scans_on_a_terminal_only(tmp_path):
+    """On a terminal, items 1, 2 and 6 draw a tqdm bar of their scans (with one repeat of 3
+    scans: 2 clearings x (2 mappers x 2 runs x 3 + 3 counted cells) = 30, 2 maps x 2 runs x 3
+    = 12, and the log's 5), each cleared when its item ends: the screen keeps the log lines
+    of --no-progress, and stdout is the same but for the times."""
+    logs = tmp_path / "logs"
+    write_tiny_log(logs)
+    args = ["--out", str(tmp_path / "out"), "--scans", "3", "--repeats", "1", "--live-seconds", "0"]
+    args += ["--datasets", str(logs), "--cref", str(tmp_path / "no_cref")]
+    shown = run_module("mrf_occupancy_ros.bench.main", *args, terminal=True)
+    quiet = run_module("mrf_occupancy_ros.bench.main", *args, "--no-progress", terminal=True)
+    assert shown.returncode == quiet.returncode == 0
+    assert bar_totals(shown.stderr) == {"1. per-scan update": {30}, "2. map size": {12}, "6. tiny": {5}}
+    assert on_screen(shown.stderr) == quiet.stderr.split("\n")
+    assert "\r" not in quiet.stderr and "scan/s" not in quiet.stderr and "\r" not in shown.stdout
+    number = re.compile(r"\d+(\.\d+)?")
+    assert "| 6. tiny: 5 scans |" in shown.stdout
+    assert number.sub("#", shown.stdout) == number.sub("#", quiet.stdout)
 
 
 @pytest.mark.parametrize("argv", [["--scans", "0"], ["--repeats", "0"], ["--live-seconds", "-1"]])

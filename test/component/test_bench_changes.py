@@ -23,7 +23,9 @@ def test_detection_shows_each_change_within_change_scans(room):
     modes = changes.modes(values, sweep=(3, 5))
     assert list(modes) == ["accumulate", "clamp", "detect 3", "detect 5"]
     assert [modes[name]["change_scans"] for name in modes] == [0, 0, 3, 5]
-    detect = changes.adaptation(room, 30, modes["detect 3"])
+    mapped = []
+    detect = changes.adaptation(room, 30, modes["detect 3"], mapped.append)
+    assert sum(mapped) == room.times.size  # what item 8's bar counts
     accumulate = changes.adaptation(room, 30, modes["accumulate"])
     for kind in changes.CHANGE_KINDS:
         assert detect[kind]["cells"] >= 18  # the closed door: its 18-cell face
@@ -46,6 +48,8 @@ def test_detection_shows_each_change_within_change_scans(room):
 def test_cost_ratios_time_every_variant_on_the_same_scans(room):
     scans = [(room.scan(i), room.poses[i]) for i in range(10)]
     variants = {"a": defaults(), "b": defaults() | {"change_scans": 3}, "c": defaults()}
-    ratios = changes.cost_ratios(scans, variants, rounds=1)
+    mapped = []
+    ratios = changes.cost_ratios(scans, variants, rounds=1, advance=mapped.append)
+    assert sum(mapped) == 10 * 3  # what item 8's bar counts
     assert list(ratios) == ["a", "b", "c"] and ratios["a"] == 1.0
     assert all(0.2 < ratio < 5.0 for ratio in ratios.values())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +18,9 @@ from mrf_occupancy_ros.datasets.carmen_import import main
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.ingest.messages import header_stamp, pose_from_msg
 from support.paths import CONFIG
+from support.terminal import bars_drawn, run_module
 
+IMPORTER = "mrf_occupancy_ros.datasets.carmen_import"
 ROOM = 4.0  # the synthetic laser stands at the centre of a square room this wide (m)
 
 
@@ -230,3 +233,20 @@ def test_no_line_of_garbage_makes_the_importer_print_a_traceback(tmp_path: Path)
     )
     assert result.returncode in (0, 2) and "Traceback" not in result.stderr, result.stderr
     assert len(result.stderr.strip().splitlines()) <= 1
+
+
+def test_a_bar_of_the_scans_written_shows_on_a_terminal_only(tmp_path: Path) -> None:
+    """On a terminal, stderr gets a tqdm bar of the scans written (all 12, rate, time left);
+    with --no-progress or a pipe, stderr stays empty; stdout is the same either way."""
+    log, bag = tmp_path / "room.log", tmp_path / "bag"
+    write_log(log)
+    runs = []
+    for options, terminal in (((), True), (("--no-progress",), True), ((), False)):
+        shutil.rmtree(bag, ignore_errors=True)
+        runs.append(run_module(IMPORTER, str(log), str(bag), *options, terminal=terminal))
+    shown, quiet, piped = runs
+    assert shown.returncode == quiet.returncode == piped.returncode == 0
+    bars = bars_drawn(shown.stderr)
+    assert bars[-1][:2] == (12, 12) and bars[-1][2] > 0 and {total for _, total, _ in bars} == {12}
+    assert quiet.stderr == piped.stderr == ""
+    assert "12 scans written" in shown.stdout and shown.stdout == quiet.stdout == piped.stdout

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import io
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -15,13 +15,14 @@ from mcap.reader import make_reader
 from mrf_occupancy_ros.bags.mapping import map_bags
 from mrf_occupancy_ros.bags.plan import plan_bag
 from mrf_occupancy_ros.bags.reader import BagReader
-from mrf_occupancy_ros.bags.replay import Progress, bundled_bag, main, package_share
+from mrf_occupancy_ros.bags.replay import bundled_bag, main, package_share
 from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.files.map_io import read_pgm
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
 from support.installed import installed_script
 from support.paths import CORRIDOR, CORRIDOR_PARAMS
+from support.terminal import bars_drawn, on_screen, run_module
 
 REPLAY = installed_script("mrf_replay")
 
@@ -211,13 +212,20 @@ def test_the_bundled_bag_is_found_in_an_install_prefix(tmp_path, monkeypatch):
     assert package_share("bags", "nothing", source_root=tmp_path) is None
 
 
-def test_progress_bar_shows_scans_per_second():
-    stream = io.StringIO()
-    progress = Progress(10, stream, enabled=True)
-    progress(10)
-    progress.close()
-    assert "[##############################] 10/10 scans" in stream.getvalue()
-    assert "scans/s" in stream.getvalue() and stream.getvalue().endswith("\n")
-    silent = io.StringIO()
-    Progress(10, silent, enabled=False)(5)
-    assert silent.getvalue() == ""
+def test_a_bar_of_the_scans_read_shows_on_a_terminal_only(tmp_path):
+    """On a terminal, stderr gets a tqdm bar of the scans read (of the plans' 96, rate, time
+    left); with --no-progress or a pipe, none; stdout is the same either way."""
+    module, out = "mrf_occupancy_ros.bags.replay", str(tmp_path)
+    shown = run_module(module, "--out", out, terminal=True)
+    quiet = run_module(module, "--out", out, "--no-progress", terminal=True)
+    piped = run_module(module, "--out", out, terminal=False)
+    assert shown.returncode == quiet.returncode == piped.returncode == 0
+    bars = bars_drawn(shown.stderr)
+    assert bars[-1][:2] == (96, 96) and bars[-1][2] > 0 and {total for _, total, _ in bars} == {96}
+    assert [line for line in on_screen(shown.stderr) if "scan/s" not in line] == quiet.stderr.split("\n")
+    for run in (quiet, piped):
+        assert "\r" not in run.stderr and "scan/s" not in run.stderr
+    assert quiet.stderr == piped.stderr
+    rate = re.compile(r"\([\d,]+ scans/s\)")  # the one number that differs from run to run
+    assert "96/96 scans integrated" in shown.stdout and "\r" not in shown.stdout
+    assert rate.sub("", shown.stdout) == rate.sub("", quiet.stdout) == rate.sub("", piped.stdout)

@@ -89,6 +89,7 @@ def test_the_node_loads_no_simulator_benchmark_study_figure_or_bag_module():
     loaded = loaded_modules("mrf_occupancy_ros.ros.main")
     ours = {module for module in loaded if module.startswith("mrf_occupancy_ros.")}
     assert "mrf_occupancy_ros.ros.node" in ours and "mrf_occupancy_ros.core.mapper" in ours
+    assert "tqdm" not in {module.split(".")[0] for module in loaded}  # the tools' progress bars only
     for unwanted in ("sim", "bench", "evaluation", "datasets", "bags"):
         assert not {m for m in ours if layer(m) == unwanted}, unwanted
     assert "mrf_occupancy_ros.files.figures" not in ours
