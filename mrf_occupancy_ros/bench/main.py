@@ -109,8 +109,9 @@ def scan_bars(no_progress: bool) -> Bars:
     return open_bar
 
 
-def run(args: argparse.Namespace, log: Any, bars: Bars) -> dict[str, Any]:
+def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     """Every item; returns the results (also what bench.json holds)."""
+    bars = scan_bars(args.no_progress)
     engine = Engine.NUMBA if compiled.AVAILABLE and not args.numpy else Engine.NUMPY
     started = time.perf_counter()
     log(f"simulating {args.scans} Hokuyo-class scans ...")
@@ -326,13 +327,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"mrf_bench: cannot create {args.out}: {error}", file=sys.stderr)
         sys.exit(2)
     log = lambda message: tqdm.write(message, file=sys.stderr)  # noqa: E731 (above a bar, if one is shown)
-    bars = scan_bars(args.no_progress)
     if args.only_changes:
         args.changes = args.changes or DEFAULT_HISTORIES
+        bars = scan_bars(args.no_progress)
         results = {"machine": machine(), "changes": changes_item(args, hokuyo_scans(args.scans), log, bars)}
         write_changes(args.out, results)
         return
-    results = run(args, log, bars)
+    results = run(args, log)
     (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out / "bench.md").write_text(table(results))
     write_plot(args.out / "bench.svg", results)

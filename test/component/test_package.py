@@ -57,6 +57,7 @@ ROSDEP_KEYS = {
     "std_msgs": "std_msgs",
     "std_srvs": "std_srvs",
     "tf2_msgs": "tf2_msgs",
+    "tqdm": "python3-tqdm",  # the tools' progress bars
     "yaml": "python3-yaml",
 }
 """The rosdep key (ros/rosdistro: a Jazzy package or rosdep/python.yaml) of each

@@ -25,6 +25,8 @@ BAR_TOTAL = re.compile(r"\r(?:([^\r\n]*): )? *\d+%\|[^\r\n]*\| \d+/(\d+) \[[^\]]
 
 @dataclass(frozen=True)
 class Run:
+    """A finished run of a tool."""
+
     returncode: int
     stdout: str
     stderr: str
@@ -32,8 +34,8 @@ class Run:
 
 
 def run_module(module: str, *args: str, terminal: bool, timeout: float = 120.0) -> Run:
-    """``python -m module args`` with stdout on a file and stderr on a pseudo-terminal
-    (``terminal``) or a pipe; the child imports this checkout (PYTHONPATH is inherited)."""
+    """``python -m module args`` with this interpreter (and environment: PYTHONPATH) and
+    stdout on a file, stderr on a pseudo-terminal (``terminal``) or a pipe."""
     command = [sys.executable, "-m", module, *args]
     with tempfile.TemporaryFile() as stdout:
         if not terminal:
