@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         if not log.scans:
             raise CarmenError(f"{args.log} has no usable laser lines")
         progress = sys.stderr.isatty() and not args.no_progress
-        result = import_log(log, args.out, args.storage, args.log.name, progress)
+        result = import_log(log, args.out, args.storage, source=args.log.name, progress=progress)
     except (CarmenError, BagError, OSError) as error:
         print(f"mrf_import_carmen: {args.log}: {error}", file=sys.stderr)
         return 2
