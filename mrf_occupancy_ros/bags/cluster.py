@@ -4,7 +4,7 @@ worker processes on this machine) and ``mrf_replay --scheduler ADDRESS`` (a runn
 Each task maps one bag into a mapper of its own, exactly as the serial path does
 (bag_mapping.map_bag), and sends back that mapper's layers (raw, filtered, observed and
 filtered_known over its grid's box), the scan views and held-out scans, and the run's
-stats. The client rebuilds every bag's mapper from its layers (OnlineMapper.restore) and
+stats and path. The client rebuilds every bag's mapper from its layers (OnlineMapper.restore) and
 bag_mapping sums them in bag order with OnlineMapper.add, so the merged map equals the serial one
 bit for bit.
 
@@ -69,6 +69,7 @@ class BagLayers:
     seconds: float
     first_ns: int | None
     last_ns: int | None
+    path: np.ndarray
 
 
 def map_bag_layers(plan: BagPlan, values: dict[str, Value], track: bool, holdout_every: int) -> BagLayers:
@@ -78,7 +79,7 @@ def map_bag_layers(plan: BagPlan, values: dict[str, Value], track: bool, holdout
     layers = {name: mapper.grid[name] for name in LAYERS}
     return BagLayers(
         mapper.grid.box, layers, mapper.views, mapper.held_out, run.stats, run.truth, run.truth_frame,
-        run.seconds, run.first_ns, run.last_ns,
+        run.seconds, run.first_ns, run.last_ns, run.path,
     )  # fmt: skip
 
 
@@ -88,7 +89,10 @@ def bag_run(plan: BagPlan, config: MapperConfig, track: bool, holdout_every: int
     if bag.box.cells:
         mapper.restore(bag.box, bag.layers)
     mapper.views, mapper.held_out = bag.views, bag.held_out
-    return BagRun(plan, bag.stats, mapper, bag.truth, bag.truth_frame, bag.seconds, bag.first_ns, bag.last_ns)
+    return BagRun(
+        plan, bag.stats, mapper, bag.truth, bag.truth_frame, bag.seconds, bag.first_ns, bag.last_ns,
+        path=bag.path,
+    )  # fmt: skip
 
 
 @contextmanager

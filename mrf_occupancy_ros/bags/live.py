@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -178,7 +179,7 @@ def live_replay(
         for topic, receive_ns, data in kept:
             writer.write_serialized(topic, OCCUPANCY_GRID, receive_ns, data, OFFERED_LATCHED)
     writing = time.perf_counter() - writing
-    maps = _final_maps(recorder, float(values["resolution"]))
+    maps = replace(_final_maps(recorder, float(values["resolution"])), paths=tuple(offline.paths))
     received = recorder.count("scans_received")
     if received < sent["scans"]:
         print(f"mrf_replay: note: the node received {received} of {sent['scans']} scans", file=sys.stderr)

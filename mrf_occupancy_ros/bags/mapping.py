@@ -47,14 +47,16 @@ from .writer import mcap_file
 
 
 class TrackedMapper(OnlineMapper):
-    """An OnlineMapper that also remembers where each integrated scan was taken and which
-    beams it had (``views``), so the observable cells can be worked out for metrics; with
+    """An OnlineMapper that also remembers where each integrated scan was taken (``path``:
+    the laser's x, y in m, in the map's frame) and, with ``track``, which beams it had
+    (``views``), so the observable cells can be worked out for metrics; with
     ``holdout_every`` k > 0 it keeps every k-th scan it is given out of the map, in
     ``held_out`` (heldout.py), and integrates the others."""
 
     def __init__(self, config: MapperConfig, track: bool, holdout_every: int = 0):
         super().__init__(config)
         self.track = track
+        self.path: list[tuple[float, float]] = []
         self.views: list[ScanView] = []
         self.holdout_every = holdout_every
         self.held_out: list[HeldOutScan] = []
@@ -68,6 +70,7 @@ class TrackedMapper(OnlineMapper):
             self.held_out.append(HeldOutScan(scan, laser_pose))
             return InsertResult(0, None)
         result = super().insert_scan(scan, laser_pose)
+        self.path.append((laser_pose.x, laser_pose.y))
         if self.track:
             angles = scan.angle_min + scan.angle_increment * np.arange(scan.ranges.size)
             reach = min(scan.range_max, self.config.sensor.max_range)
@@ -98,7 +101,8 @@ def _retime(header: Any, shift_ns: int) -> None:
 
 @dataclass
 class BagRun:
-    """The outcome of mapping one bag; ``seconds`` excludes writing the timeline."""
+    """The outcome of mapping one bag; ``seconds`` excludes writing the timeline, ``path``
+    is where its integrated scans were taken ((n, 2): the laser's x, y in m, map frame)."""
 
     plan: BagPlan
     stats: PipelineStats
@@ -109,6 +113,7 @@ class BagRun:
     first_ns: int | None = None
     last_ns: int | None = None
     diagnosis: str | None = None
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 @dataclass
@@ -156,6 +161,7 @@ def map_bag(
     topics = [*plan.scan_topics, *(t for t in (plan.pose_topic, plan.truth_topic) if t)]
     pose_shift = plan.clock_shifts_ns.get(plan.pose_topic or "", 0)
     transforms, pending = plan.transforms, 0
+    path_start = len(mapper.path)
 
     def clock(log_ns: int) -> float:
         return (log_ns + plan.clock_offset_ns) * 1e-9
@@ -199,6 +205,7 @@ def map_bag(
                 run.truth_frame = frame_id(message.message)
     transforms_until(transforms[-1][0] if transforms else 0)
     pipeline.flush()
+    run.path = np.array(mapper.path[path_start:], dtype=np.float64).reshape(-1, 2)
     written = (timeline.seconds if timeline is not None else 0.0) - written
     run.seconds = time.perf_counter() - started - written
     return run
@@ -224,6 +231,11 @@ class MappingResult:
     timeline_messages: int = 0
     timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def paths(self) -> list[np.ndarray]:
+        """Each bag's path ((n, 2) laser x, y in m, map frame), bags without scans left out."""
+        return [run.path for run in self.runs if len(run.path)]
 
     @property
     def held_out(self) -> list[HeldOutScan]:

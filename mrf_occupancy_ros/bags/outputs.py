@@ -1,7 +1,8 @@
 """What ``mrf_replay`` writes: map files, the side-by-side figure, metrics and summary.json.
 
 Files in the output folder: ``map_raw.pgm/.yaml`` and ``map_filtered.pgm/.yaml``
-(map_server format), ``maps.png`` (raw beside filtered, with a scale bar) and
+(map_server format), ``maps.png`` (raw beside filtered in metres of the map's frame, the
+laser's path over them, a scale bar, a title naming the bags, scans and parameters) and
 ``summary.json``; ``maps.mcap`` is written while mapping (bag_mapping.MapTimeline).
 """
 
@@ -11,16 +12,19 @@ import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..core.conversions import probability
 from ..evaluation.metrics import ScanView, align, map_metrics, visibility
 from ..evaluation.truth import World
-from ..files.figures import write_side_by_side
+from ..files.figures import save, side_by_side
 from ..files.map_io import write_map_pair
 from ..files.params import Value
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 @dataclass(frozen=True)
@@ -34,6 +38,9 @@ class FinalMaps:
     origin: tuple[float, float]
     raw_log_odds: np.ndarray | None = None
     filtered_log_odds: np.ndarray | None = None
+    paths: tuple[np.ndarray, ...] = ()
+    """Where the integrated scans were taken, one (n, 2) array per bag: the laser's x, y
+    (m) in the maps' frame."""
 
     def probabilities(self, layer: str) -> np.ndarray:
         """Occupancy probability of each cell: from the log-odds, else from the values
@@ -57,9 +64,36 @@ def compute_metrics(maps: FinalMaps, truth: World, views: list[ScanView]) -> dic
     return result
 
 
-def write_map_files(out: Path, maps: FinalMaps, values: dict[str, Value]) -> list[Path]:
+def parameters_line(values: dict[str, Value]) -> str:
+    """The parameters that shape the maps, in one line: cell size, kernel and filter mode,
+    sensor model, clamping and change detection (if on)."""
+    kernel = (
+        f"paper kernel n_v {values['kernel_size']}" if values["kernel_mode"] == "paper" else "exact kernel"
+    )
+    clamp = f"clamp [{values['clamp_min']:g}, {values['clamp_max']:g}]" if values["clamp"] else "no clamp"
+    parts = [
+        f"{float(values['resolution']):g} m cells",
+        f"{kernel}, sigma2 {float(values['sigma2']):g}, {values['filter_mode']} filter",
+        f"p_hit {float(values['p_hit']):g}, p_miss {float(values['p_miss']):g}",
+        clamp,
+    ]
+    if int(values["change_scans"]):
+        parts.append(f"change_scans {values['change_scans']}")
+    return "; ".join(parts)
+
+
+def figure_title(bags: list[str], scans: int, values: dict[str, Value]) -> str:
+    """Two lines: the bags and the scans integrated, then parameters_line."""
+    names = ", ".join(bags[:3]) + (f" and {len(bags) - 3} more" if len(bags) > 3 else "")
+    return f"{names}: {scans} scans integrated\n{parameters_line(values)}"
+
+
+def write_map_files(
+    out: Path, maps: FinalMaps, values: dict[str, Value], bags: list[str], scans: int
+) -> list[Path]:
     """map_raw / map_filtered PGM + YAML (trinary, whatever output_mode: what map_server
-    loads with unknown cells kept unknown) and maps.png; returns the files written."""
+    loads with unknown cells kept unknown) and maps.png (``bags`` and ``scans`` integrated
+    named in its title); returns the files written."""
     written = write_map_pair(
         out,
         maps.raw_values,
@@ -71,10 +105,21 @@ def write_map_files(out: Path, maps: FinalMaps, values: dict[str, Value]) -> lis
         raw_stem="map_raw",
         filtered_stem="map_filtered",
     )
-    figure = out / "maps.png"
-    layers = [maps.raw_values, maps.filtered_values]
-    write_side_by_side(figure, layers, ["raw", "filtered"], maps.resolution, str(values["output_mode"]))
-    return [*written, figure]
+    return [*written, save(maps_figure(maps, values, bags, scans), out / "maps.png")]
+
+
+def maps_figure(maps: FinalMaps, values: dict[str, Value], bags: list[str], scans: int) -> Figure:
+    """maps.png: the raw beside the filtered map in metres of the maps' frame, the laser's
+    paths over them, titled by figure_title."""
+    return side_by_side(
+        [maps.raw_values, maps.filtered_values],
+        ["raw", "filtered"],
+        maps.resolution,
+        maps.origin,
+        title=figure_title(bags, scans, values),
+        paths=maps.paths,
+        mode=str(values["output_mode"]),
+    )
 
 
 def map_summary(maps: FinalMaps) -> dict[str, Any]:

@@ -315,7 +315,7 @@ def run(args: argparse.Namespace) -> int:
         mapper = result.mapper
         maps = FinalMaps(
             mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
-            mapper.raw, mapper.filtered,
+            mapper.raw, mapper.filtered, tuple(result.paths),
         )  # fmt: skip
         summary, truth, views = offline_summary(result, args.jobs, args.scheduler), result.truth, result.views
         summary["engine"] = engine_summary(result)
@@ -340,7 +340,8 @@ def run(args: argparse.Namespace) -> int:
             summary["metrics_skipped"] = str(error)
             print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
     writing_started = time.perf_counter()
-    written = [*write_map_files(out, maps, values), out / "maps.mcap"]
+    names = [plan.path.name for plan in plans]
+    written = [*write_map_files(out, maps, values, names, summary["scans_integrated"]), out / "maps.mcap"]
     summary["writing_seconds"] = round(writing + time.perf_counter() - writing_started, 4)
     summary["output_bytes"] = sum(path.stat().st_size for path in written)
     summary["wall_seconds"] = round(time.perf_counter() - started, 4)

@@ -1,10 +1,11 @@
-"""Map figures like the paper's Fig. 5: maps side by side, labelled, with a scale bar.
+"""Map figures drawn with matplotlib (Agg canvas, no display, no pyplot state).
 
-Pure numpy drawing into a grey image (first row = top), written with map_io.write_png.
-``side_by_side``: each panel shows the known part of its map (the union of the maps' known
-cells plus a margin), magnified by a whole number so that small maps stay legible.
-``panel_grid`` lays out rows of panels already cropped, each row under a title. Labels use
-a built-in 5 x 7 pixel font.
+A panel is an array of int8 OccupancyGrid values (row 0 = lowest y) placed by the map's
+origin and resolution, so both axes read metres in the map's frame; its grey levels are
+map_server's (map_io.occupancy_to_pixels: free white, occupied black, unknown grey).
+Robot paths ((n, 2) arrays of x, y in the same frame) are drawn over every panel, and
+every panel has a scale bar. matplotlib is imported when a figure is drawn, so importing
+this module loads nothing of it (the node never does either).
 """
 
 from __future__ import annotations
@@ -12,170 +13,168 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .map_io import occupancy_to_pixels, write_png
+from .map_io import occupancy_to_pixels
 
-BACKGROUND, INK, FRAME = 255, 0, 150
-MARGIN = 12
-"""Pixels around and between panels."""
-TARGET_PANEL_WIDTH = 400
-"""Panels narrower than this (pixels) are magnified by a whole factor, at most MAX_ZOOM."""
-MAX_ZOOM = 8
-LABEL_H, TITLE_H, BAR_H = 7 * 2 + 6, 7 * 3 + 6, 6 + 4 + 7 * 2
-"""Pixels of a label line (2 px per font dot), a title line (3 px per dot) and the scale bar
-with its length."""
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-_FONT = {
-    "0": ("01110", "10001", "10011", "10101", "11001", "10001", "01110"),
-    "1": ("00100", "01100", "00100", "00100", "00100", "00100", "01110"),
-    "2": ("01110", "10001", "00001", "00010", "00100", "01000", "11111"),
-    "3": ("11110", "00001", "00001", "01110", "00001", "00001", "11110"),
-    "4": ("00010", "00110", "01010", "10010", "11111", "00010", "00010"),
-    "5": ("11111", "10000", "11110", "00001", "00001", "10001", "01110"),
-    "6": ("00110", "01000", "10000", "11110", "10001", "10001", "01110"),
-    "7": ("11111", "00001", "00010", "00100", "01000", "01000", "01000"),
-    "8": ("01110", "10001", "10001", "01110", "10001", "10001", "01110"),
-    "9": ("01110", "10001", "10001", "01111", "00001", "00010", "01100"),
-    ".": ("00000", "00000", "00000", "00000", "00000", "01100", "01100"),
-    " ": ("00000",) * 7,
-    ",": ("00000", "00000", "00000", "00000", "01100", "00100", "01000"),
-    "+": ("00000", "00100", "00100", "11111", "00100", "00100", "00000"),
-    "(": ("00010", "00100", "01000", "01000", "01000", "00100", "00010"),
-    ")": ("01000", "00100", "00010", "00010", "00010", "00100", "01000"),
-    "_": ("00000",) * 6 + ("11111",),
-    "m": ("00000", "00000", "11010", "10101", "10101", "10101", "10101"),
-    "A": ("01110", "10001", "10001", "11111", "10001", "10001", "10001"),
-    "B": ("11110", "10001", "10001", "11110", "10001", "10001", "11110"),
-    "C": ("01110", "10001", "10000", "10000", "10000", "10001", "01110"),
-    "D": ("11110", "10001", "10001", "10001", "10001", "10001", "11110"),
-    "E": ("11111", "10000", "10000", "11110", "10000", "10000", "11111"),
-    "F": ("11111", "10000", "10000", "11110", "10000", "10000", "10000"),
-    "G": ("01110", "10001", "10000", "10111", "10001", "10001", "01111"),
-    "H": ("10001", "10001", "10001", "11111", "10001", "10001", "10001"),
-    "I": ("01110", "00100", "00100", "00100", "00100", "00100", "01110"),
-    "L": ("10000", "10000", "10000", "10000", "10000", "10000", "11111"),
-    "M": ("10001", "11011", "10101", "10101", "10001", "10001", "10001"),
-    "N": ("10001", "10001", "11001", "10101", "10011", "10001", "10001"),
-    "O": ("01110", "10001", "10001", "10001", "10001", "10001", "01110"),
-    "P": ("11110", "10001", "10001", "11110", "10000", "10000", "10000"),
-    "R": ("11110", "10001", "10001", "11110", "10100", "10010", "10001"),
-    "S": ("01111", "10000", "10000", "01110", "00001", "00001", "11110"),
-    "T": ("11111", "00100", "00100", "00100", "00100", "00100", "00100"),
-    "U": ("10001", "10001", "10001", "10001", "10001", "10001", "01110"),
-    "W": ("10001", "10001", "10001", "10101", "10101", "10101", "01010"),
-}
-_GLYPHS = {c: np.array([[bit == "1" for bit in row] for row in rows]) for c, rows in _FONT.items()}
+DPI = 100
+"""Pixels per inch of every saved figure (the figures' sizes are fixed in inches)."""
+PANEL_INCHES = 4.0
+"""Width of one map panel (inches) in a figure of at most three columns."""
+MAX_WIDTH_INCHES = 16.0
+"""Widest figure: more columns make narrower panels."""
+MAX_PANEL_INCHES = 6.0
+"""Highest panel: a tall map is drawn narrower."""
+PATH_COLOUR = "#e8001c"
+"""The robot's path: a red that no grey level of a map is."""
+MARGIN_CELLS = 2
+"""Cells shown around the known part of the maps."""
+
+Limits = tuple[float, float, float, float]
+"""x0, y0, x1, y1 (m, the map's frame): the part of a map drawn."""
 
 
-def text_bitmap(text: str, scale: int = 2) -> np.ndarray:
-    """A bool bitmap of ``text``, ``scale`` px per dot; characters the built-in font lacks
-    are drawn as spaces."""
-    glyphs = [_GLYPHS.get(c, _GLYPHS[" "]) for c in text]
-    spaced = [np.hstack([g, np.zeros((7, 1), dtype=bool)]) for g in glyphs]
-    bitmap = np.hstack(spaced)[:, :-1] if spaced else np.zeros((7, 0), dtype=bool)
-    return np.kron(bitmap, np.ones((scale, scale), dtype=bool))
+def extent(shape: tuple[int, ...], resolution: float, origin: tuple[float, float]) -> Limits:
+    """x0, y0, x1, y1 (m) covered by a map of ``shape`` (rows, cols) whose cell [0, 0] has its
+    corner at ``origin``."""
+    rows, cols = shape[:2]
+    x0, y0 = float(origin[0]), float(origin[1])
+    return x0, y0, x0 + cols * resolution, y0 + rows * resolution
 
 
-def known_box(maps: Sequence[np.ndarray], margin: int = 2) -> tuple[slice, slice]:
-    """Row and column slices covering every known (>= 0) cell of the maps, plus a margin."""
+def known_limits(
+    maps: Sequence[np.ndarray], resolution: float, origin: tuple[float, float], margin: int = MARGIN_CELLS
+) -> Limits:
+    """The extent (m) of every known (>= 0) cell of the maps (one lattice), plus ``margin``
+    cells, within the maps; the whole extent when nothing is known."""
     known = np.zeros(maps[0].shape, dtype=bool)
     for values in maps:
         known |= values >= 0
     if not known.any():
-        return slice(0, known.shape[0]), slice(0, known.shape[1])
+        return extent(known.shape, resolution, origin)
     rows = np.flatnonzero(known.any(axis=1))
     cols = np.flatnonzero(known.any(axis=0))
-    return (
-        slice(max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, known.shape[0])),
-        slice(max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, known.shape[1])),
-    )
+    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, known.shape[0])
+    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, known.shape[1])
+    x0, y0 = float(origin[0]), float(origin[1])
+    return x0 + c0 * resolution, y0 + r0 * resolution, x0 + c1 * resolution, y0 + r1 * resolution
 
 
-def scale_bar_length(resolution: float, zoom: int, panel_width: int) -> float:
-    """A round length (m) whose bar is at most about a quarter of the panel wide."""
-    target = panel_width / 4 / zoom * resolution
+def scale_bar_length(width: float) -> float:
+    """A round length (m: 1, 2 or 5 times a power of ten) of at most a quarter of ``width`` m."""
+    target = width / 4
     exponent = math.floor(math.log10(target))
     for step in (5.0, 2.0, 1.0):
-        length = step * 10.0**exponent
-        if length <= target:
-            return length
+        if step * 10.0**exponent <= target:
+            return step * 10.0**exponent
     return 10.0**exponent
 
 
-def _format_length(metres: float) -> str:
-    return f"{metres:g} m"
-
-
-def _paste(canvas: np.ndarray, bitmap: np.ndarray, top: int, left: int) -> None:
-    region = canvas[top : top + bitmap.shape[0], left : left + bitmap.shape[1]]
-    region[bitmap[: region.shape[0], : region.shape[1]]] = INK
-
-
-def panel_grid(
+def map_figure(
     grid: Sequence[Sequence[np.ndarray]],
     labels: Sequence[Sequence[str]],
     resolution: float,
-    zoom: int,
+    origin: tuple[float, float] = (0.0, 0.0),
+    *,
+    limits: Limits | None = None,
+    title: str = "",
+    row_titles: Sequence[str] = (),
+    paths: Sequence[np.ndarray] = (),
     mode: str = "trinary",
-    titles: Sequence[str] = (),
-) -> np.ndarray:
-    """A grey image of OccupancyGrid value arrays (one shape and lattice, ``resolution`` m
-    per cell) in rows of panels, ``zoom`` px per cell, each labelled above, each row under
-    its title when ``titles`` are given, with a scale bar at the bottom."""
-    height, width = grid[0][0].shape
-    panel_h, panel_w = height * zoom + 2, width * zoom + 2  # with a one-pixel frame
-    title_h = TITLE_H if titles else 0
-    cell_h, cell_w = title_h + LABEL_H + panel_h + MARGIN, panel_w + MARGIN
+) -> Figure:
+    """A figure of OccupancyGrid value arrays (one lattice: ``resolution`` m per cell, cell
+    [0, 0] at ``origin``) in rows of labelled panels showing ``limits`` (default: the
+    known cells, known_limits), ``paths`` drawn over each, a scale bar in each, the row's
+    title left of its first panel and ``title`` above all."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    x0, y0, x1, y1 = limits or known_limits([v for row in grid for v in row], resolution, origin)
     columns = max(len(row) for row in grid)
-    canvas = np.full(
-        (MARGIN + len(grid) * cell_h + BAR_H + MARGIN, MARGIN + columns * cell_w), BACKGROUND, dtype=np.uint8
+    aspect = max((y1 - y0) / (x1 - x0), 0.1)
+    panel_w = min(PANEL_INCHES * (2 if columns == 1 else 1), MAX_WIDTH_INCHES / columns)
+    panel_w = min(panel_w, MAX_PANEL_INCHES / aspect)
+    text_lines = (title.count("\n") + 1 if title else 0) + (1 if paths else 0)
+    figure = new_figure(
+        (panel_w * columns + 0.8, (panel_w * aspect + 0.55) * len(grid) + 0.25 * text_lines + 0.5)
     )
+    axes = figure.subplots(len(grid), columns, sharex=True, sharey=True, squeeze=False)
+    cells_across = (x1 - x0) / resolution
+    interpolation = "nearest" if panel_w * DPI >= cells_across else "antialiased"
+    bar = scale_bar_length(x1 - x0)
     for row_index, (row, row_labels) in enumerate(zip(grid, labels, strict=True)):
-        top = MARGIN + row_index * cell_h
-        if titles:
-            _paste(canvas, text_bitmap(titles[row_index].upper(), scale=3), top, MARGIN + 1)
-        top += title_h
-        for index, (values, label) in enumerate(zip(row, row_labels, strict=True)):
-            left = MARGIN + index * cell_w
-            _paste(canvas, text_bitmap(label.upper()), top, left + 1)
-            pixels = np.kron(occupancy_to_pixels(values, mode), np.ones((zoom, zoom), dtype=np.uint8))
-            canvas[top + LABEL_H : top + LABEL_H + panel_h, left : left + panel_w] = FRAME
-            canvas[top + LABEL_H + 1 : top + LABEL_H + panel_h - 1, left + 1 : left + panel_w - 1] = pixels
-    length = scale_bar_length(resolution, zoom, panel_w)
-    bar_px = max(1, round(length / resolution * zoom))
-    bar_top = MARGIN + len(grid) * cell_h
-    canvas[bar_top : bar_top + 6, MARGIN + 1 : MARGIN + 1 + bar_px] = INK
-    _paste(canvas, text_bitmap(_format_length(length)), bar_top + 6 + 4, MARGIN + 1)
-    return canvas
+        for column, ax in enumerate(axes[row_index]):
+            if column >= len(row):
+                ax.set_visible(False)
+                continue
+            values = row[column]
+            left, bottom, right, top = extent(values.shape, resolution, origin)
+            ax.imshow(
+                occupancy_to_pixels(values, mode),
+                cmap="gray",
+                vmin=0,
+                vmax=255,
+                extent=(left, right, bottom, top),
+                interpolation=interpolation,
+            )
+            drawn = [ax.plot(path[:, 0], path[:, 1], color=PATH_COLOUR, linewidth=1.2)[0] for path in paths]
+            ax.set_xlim(x0, x1)
+            ax.set_ylim(y0, y1)
+            ax.set_title(row_labels[column], fontsize=10, loc="left")
+            scale = AnchoredSizeBar(ax.transData, bar, f"{bar:g} m", "lower right", pad=0.1, borderpad=0.1,
+                                    sep=2, frameon=False, size_vertical=(y1 - y0) / 60, label_top=True,
+                                    bbox_to_anchor=(1.0, 1.0), bbox_transform=ax.transAxes,
+                                    fontproperties={"size": 8})  # fmt: skip
+            ax.add_artist(scale)
+            ax.tick_params(labelsize=8)
+        axes[row_index][0].set_ylabel(f"{row_titles[row_index]}\ny (m)" if row_titles else "y (m)")
+    for ax in axes[-1]:
+        ax.set_xlabel("x (m)")
+    if paths:
+        figure.legend(drawn[:1], ["the laser's path"], loc="outside lower center", frameon=False, fontsize=9)
+    if title:
+        figure.suptitle(title, fontsize=10, wrap=True)
+    return figure
 
 
 def side_by_side(
-    maps: Sequence[np.ndarray], labels: Sequence[str], resolution: float, mode: str = "trinary"
-) -> np.ndarray:
-    """A grey image of OccupancyGrid value arrays (same shape and lattice) side by side,
-    cropped to their known cells, labelled, with a scale bar at the bottom. Maps more than
-    twice as wide as high are stacked top to bottom instead."""
-    rows, cols = known_box(maps)
-    height, width = rows.stop - rows.start, cols.stop - cols.start
-    stacked = width > 2 * height
-    target = 2 * TARGET_PANEL_WIDTH if stacked else TARGET_PANEL_WIDTH
-    zoom = int(min(MAX_ZOOM, max(1, math.ceil(target / max(width, 1)))))
-    cropped = [values[rows, cols] for values in maps]
-    if stacked:
-        return panel_grid(
-            [[values] for values in cropped], [[label] for label in labels], resolution, zoom, mode
-        )
-    return panel_grid([cropped], [labels], resolution, zoom, mode)
-
-
-def write_side_by_side(
-    path: str | Path,
     maps: Sequence[np.ndarray],
     labels: Sequence[str],
     resolution: float,
+    origin: tuple[float, float] = (0.0, 0.0),
+    *,
+    title: str = "",
+    paths: Sequence[np.ndarray] = (),
     mode: str = "trinary",
-) -> Path:
-    """Write ``side_by_side`` as a PNG."""
-    return write_png(path, side_by_side(maps, labels, resolution, mode))
+) -> Figure:
+    """map_figure of maps on one lattice in one row, or stacked top to bottom when their
+    known part is more than twice as wide as high."""
+    x0, y0, x1, y1 = known_limits(maps, resolution, origin)
+    grid, names = [list(maps)], [list(labels)]
+    if x1 - x0 > 2 * (y1 - y0):
+        grid, names = [[values] for values in maps], [[label] for label in labels]
+    return map_figure(grid, names, resolution, origin, title=title, paths=paths, mode=mode)
+
+
+def new_figure(inches: tuple[float, float]) -> Figure:
+    """An empty figure of ``inches`` (width, height) at DPI on an Agg canvas, laid out by
+    matplotlib's constrained layout."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=inches, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def save(figure: Figure, path: str | Path) -> Path:
+    """Write ``figure`` at DPI as PNG or SVG (by the suffix), without the date or version
+    of the software in the file, so that one machine writes the same bytes every time."""
+    path = Path(path)
+    metadata = {"Software": None} if path.suffix == ".png" else {"Creator": None, "Date": None}
+    figure.savefig(path, dpi=DPI, metadata=metadata)
+    return path

@@ -1,4 +1,4 @@
-"""map_server-compatible map files (PGM + YAML) and PNG images for people.
+"""map_server-compatible map files (PGM + YAML).
 
 Arrays are OccupancyGrid-ordered: row 0 is the lowest y. Image files are the other way
 up: their first row is the highest y. Trinary pixels: 0 occupied, 254 free, 205 unknown.
@@ -9,9 +9,7 @@ thresholds; between them, scale maps get round(100 (p - free) / (occupied - free
 
 from __future__ import annotations
 
-import struct
 import tempfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -205,22 +203,3 @@ def read_pgm(path: str | Path) -> np.ndarray:
         raise MapFileError(f"{path}: only 8-bit PGM is supported (maxval {maxval})")
     pixels = np.frombuffer(data, dtype=np.uint8, count=width * height, offset=position + 1)
     return pixels.reshape(height, width)
-
-
-def write_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write a uint8 grey (h, w) or RGB (h, w, 3) image as PNG (first row at the top)."""
-    image = np.ascontiguousarray(image, dtype=np.uint8)
-    colour_type = {2: 0, 3: 2}[image.ndim]
-    height, width = image.shape[:2]
-    rows = image.reshape(height, -1)
-    raw = np.hstack([np.zeros((height, 1), dtype=np.uint8), rows]).tobytes()  # filter 0
-
-    def chunk(kind: bytes, payload: bytes) -> bytes:
-        body = kind + payload
-        return struct.pack(">I", len(payload)) + body + struct.pack(">I", zlib.crc32(body))
-
-    header = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)
-    path = Path(path)
-    body = chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body)
-    return path

@@ -102,6 +102,8 @@ def test_bags_mapped_on_two_workers_equal_the_serial_map_bit_for_bit(cluster, ba
         assert one.plan == other.plan and one.stats.scans_integrated == other.stats.scans_integrated == 96
         assert (one.first_ns, one.last_ns) == (other.first_ns, other.last_ns)
         assert one.stats.newest_integrated_stamp_ns == other.stats.newest_integrated_stamp_ns
+        assert one.path.shape == (96, 2)
+        np.testing.assert_array_equal(one.path, other.path)  # the laser's path, for maps.png
     assert len(parallel.views) == len(serial.views) == 2 * 96
     assert parallel.truth is not None
     np.testing.assert_array_equal(parallel.truth.occupied, serial.truth.occupied)

@@ -92,7 +92,13 @@ def test_the_node_loads_no_simulator_benchmark_study_figure_or_bag_module():
     for unwanted in ("sim", "bench", "evaluation", "datasets", "bags"):
         assert not {m for m in ours if layer(m) == unwanted}, unwanted
     assert "mrf_occupancy_ros.files.figures" not in ours
-    assert not {m for m in loaded if m.split(".")[0] in ("tools", "numba", "scipy", "rosbags", "dask")}
+    unwanted = ("tools", "numba", "scipy", "rosbags", "dask", "matplotlib", "mpl_toolkits", "PIL")
+    assert not {m for m in loaded if m.split(".")[0] in unwanted}
+
+
+def test_the_figure_modules_import_matplotlib_only_to_draw():
+    loaded = loaded_modules("mrf_occupancy_ros.files.figures", "mrf_occupancy_ros.bags.outputs")
+    assert not {m for m in loaded if m.split(".")[0] in ("matplotlib", "mpl_toolkits", "PIL")}
 
 
 def test_the_core_ingest_and_files_layers_load_no_ros():

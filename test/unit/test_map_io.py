@@ -15,9 +15,8 @@ from mrf_occupancy_ros.files.map_io import (
     read_pgm,
     write_map,
     write_map_pair,
-    write_png,
 )
-from support.images import parse_pgm, parse_png
+from support.images import parse_pgm
 
 RNG = np.random.default_rng(11)
 TRINARY = RNG.choice(np.array([-1, 0, 100], dtype=np.int8), size=(7, 11))
@@ -236,28 +235,3 @@ def test_write_map_pair_replaces_symlinks_and_replaces_nothing_on_failure(tmp_pa
             directory, TRINARY[:2], TRINARY[:2], 0.05, (0.0, 0.0), raw_stem="map_raw", filtered_stem="map"
         )
     assert {path.name: path.read_bytes() for path in directory.iterdir()} == before
-
-
-# -- PNG -----------------------------------------------------------------------------------
-
-
-def test_write_png_grey(tmp_path):
-    image = RNG.integers(0, 256, size=(13, 17)).astype(np.uint8)
-    path = write_png(tmp_path / "grey.png", image)
-    header, pixels = parse_png(path)
-    assert header == {"width": 17, "height": 13, "depth": 8, "colour": 0}
-    np.testing.assert_array_equal(pixels, image)
-
-
-def test_write_png_rgb(tmp_path):
-    image = RNG.integers(0, 256, size=(5, 9, 3)).astype(np.uint8)
-    header, pixels = parse_png(write_png(tmp_path / "rgb.png", image))
-    assert header == {"width": 9, "height": 5, "depth": 8, "colour": 2}
-    np.testing.assert_array_equal(pixels, image)
-
-
-def test_write_png_of_a_map_image_keeps_highest_y_on_top(tmp_path):
-    pixels = occupancy_to_pixels(TRINARY)
-    _, decoded = parse_png(write_png(tmp_path / "map.png", pixels))
-    np.testing.assert_array_equal(decoded[0], pixels[0])
-    np.testing.assert_array_equal(decoded[-1], occupancy_to_pixels(TRINARY[:1])[0])  # map row 0
