@@ -17,9 +17,10 @@ changing world after each history of scans, for accumulation, OctoMap's clamping
 change detection at several change_scans side by side, and their held-out quality on the
 shared logs (``--datasets``) and robot bags (``--rosbags``) when there (bench.changes).
 ``--numpy`` uses the numpy reference path instead of the compiled kernels. Writes
-DIR/bench.json, DIR/bench.md and DIR/bench.svg, and with ``--changes`` item 8 on its own
-too: DIR/changes.json, changes.md and changes.svg (the share of each change's cells right,
-by mode); ``--only-changes`` runs item 8 alone.
+DIR/bench.json, DIR/bench.md and DIR/bench.png + .svg, and with ``--changes`` item 8 on its
+own too: DIR/changes.json, changes.md and changes.png + .svg (the share of each change's cells
+right, by mode); ``--only-changes`` runs item 8 alone. bench.plot and bench.plot_changes redraw
+the figures from the JSON files.
 """
 
 from __future__ import annotations
@@ -288,7 +289,7 @@ def main(argv: list[str] | None = None) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--only-changes", action="store_true",
-        help="run item 8 alone (histories of --changes, default 600,6000): changes.json, .md and .svg",
+        help="run item 8 alone (histories of --changes, default 600,6000): changes.json, .md, .png, .svg",
     )  # fmt: skip
     args = parser.parse_args(argv)
     bad_scale_out = args.scale_out < 0 or args.scale_out == 1
@@ -314,22 +315,22 @@ def main(argv: list[str] | None = None) -> None:
     results = run(args, log)
     (args.out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out / "bench.md").write_text(table(results))
-    write_plot(args.out / "bench.svg", results)
+    write_plot(args.out, results)
     print(table(results))
-    print(f"wrote {args.out / 'bench.json'}, bench.md and bench.svg")
+    print(f"wrote {args.out / 'bench.json'}, bench.md, bench.png and bench.svg")
     if "changes" in results:
         write_changes(args.out, results)
 
 
 def write_changes(out: Path, results: dict[str, Any]) -> None:
-    """Item 8 on its own: changes.json (with the machine), changes.md and changes.svg."""
+    """Item 8 on its own: changes.json (with the machine), changes.md, changes.png and .svg."""
     (out / "changes.json").write_text(json.dumps(results, indent=2) + "\n")
     rows = [("item", "measured", "target"), *changes.table_rows(results["changes"])]
     lines = [f"| {' | '.join(row)} |" for row in rows]
     lines.insert(1, "|---|---|---|")
     (out / "changes.md").write_text("\n".join(lines) + "\n")
-    write_changes_plot(out / "changes.svg", results["changes"])
-    print(f"wrote {out / 'changes.json'}, changes.md and changes.svg")
+    write_changes_plot(out, results["changes"])
+    print(f"wrote {out / 'changes.json'}, changes.md, changes.png and changes.svg")
 
 
 if __name__ == "__main__":

@@ -1,14 +1,28 @@
-"""mrf_bench's plot: one horizontal bar panel per measured item, with its target, as SVG."""
+"""mrf_bench's plot: one horizontal bar panel per measured item, with its target, drawn with
+matplotlib into bench.png and bench.svg.
+
+    python -m mrf_occupancy_ros.bench.plot BENCH_JSON OUTDIR
+
+redraws them from a saved bench.json without running the benchmark.
+"""
 
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
-from typing import Any
-from xml.sax.saxutils import escape
+from typing import TYPE_CHECKING, Any
 
-WIDTH, LABEL_WIDTH, BAR_HEIGHT, GAP = 760, 300, 18, 6
-PLOT_WIDTH = WIDTH - LABEL_WIDTH - 80
+from ..files.figures import new_figure, save
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 COLOURS = ("#3b6ea8", "#9db7d5")
+TARGET_COLOUR = "#c0392b"
+PANEL_INCHES = 0.5
+"""Height of a panel per bar, plus ROW_INCHES for its title."""
+ROW_INCHES = 0.55
 
 Bar = tuple[str, float]
 
@@ -67,63 +81,61 @@ def panels(results: dict[str, Any]) -> list[tuple[str, list[Bar], float | None]]
     return out
 
 
-def svg_text(x: float, y: float, text: str, anchor: str = "start", weight: str = "normal") -> str:
-    """An SVG text element at (``x``, ``y``) px, 12 px sans-serif."""
-    return (
-        f'<text x="{x:.1f}" y="{y:.1f}" text-anchor="{anchor}" font-weight="{weight}" '
-        f'font-family="sans-serif" font-size="12">{escape(text)}</text>'
-    )
-
-
-def svg(results: dict[str, Any]) -> str:
-    """The whole figure."""
-    parts, y = [], 24.0
+def figure(results: dict[str, Any]) -> Figure:
+    """The whole figure: a title naming the machine, then one bar panel per item, its
+    target a dashed red line."""
+    items = panels(results)
+    heights = [len(bars) * PANEL_INCHES + ROW_INCHES for _, bars, _ in items]
+    drawing = new_figure((8.0, sum(heights) + 0.5))
     machine = results["machine"]
-    parts.append(
-        svg_text(
-            10,
-            y,
-            f"mrf_bench on {machine['cpu']}, {machine['cores']} cores ({results['engine']})",
-            weight="bold",
-        )
+    drawing.suptitle(
+        f"mrf_bench on {machine['cpu']}, {machine['cores']} cores ({results['engine']})", fontweight="bold"
     )
-    y += 16
-    for title, bars, target in panels(results):
-        y += 14
-        parts.append(svg_text(10, y, title, weight="bold"))
-        y += 8
-        scale = max([value for _, value in bars] + [target or 0.0]) or 1.0
-        top = y
-        for k, (label, value) in enumerate(bars):
-            length = PLOT_WIDTH * value / scale
-            parts.append(svg_text(LABEL_WIDTH - 8, y + BAR_HEIGHT - 5, label, anchor="end"))
-            parts.append(
-                f'<rect x="{LABEL_WIDTH}" y="{y:.1f}" width="{length:.1f}" height="{BAR_HEIGHT}" '
-                f'fill="{COLOURS[k % 2]}"/>'
-            )
-            parts.append(svg_text(LABEL_WIDTH + length + 4, y + BAR_HEIGHT - 5, f"{value:g}"))
-            y += BAR_HEIGHT + GAP
+    axes = drawing.subplots(len(items), 1, squeeze=False, height_ratios=heights)[:, 0]
+    for ax, (title, bars, target) in zip(axes, items, strict=True):
+        labels, values = [label for label, _ in bars], [value for _, value in bars]
+        rows = range(len(bars))
+        drawn = ax.barh(rows, values, color=[COLOURS[k % 2] for k in rows], height=0.7)
+        ax.bar_label(drawn, labels=[f"{value:g}" for value in values], padding=3, fontsize=8)
+        ax.set_yticks(rows, labels, fontsize=9)
+        ax.invert_yaxis()
+        ax.set_title(title, loc="left", fontsize=10, fontweight="bold")
+        top = max([*values, target or 0.0]) or 1.0
+        ax.set_xlim(0, top * 1.18)
+        ax.tick_params(axis="x", labelsize=8)
         if target is not None:
-            x = LABEL_WIDTH + PLOT_WIDTH * target / scale
-            parts.append(
-                f'<line x1="{x:.1f}" y1="{top - 3:.1f}" x2="{x:.1f}" y2="{y - GAP + 3:.1f}" '
-                f'stroke="#c0392b" stroke-width="2" stroke-dasharray="4 3"/>'
-            )
-            parts.append(svg_text(x, top - 5, f"target {target:g}", anchor="middle"))
-        y += 6
-    return document(WIDTH, y + 10, parts)
+            ax.axvline(target, color=TARGET_COLOUR, linestyle="--", linewidth=1.5)
+            ax.annotate(
+                f"target {target:g}", (target, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -2),
+                textcoords="offset points", va="top", fontsize=8, color=TARGET_COLOUR,
+            )  # fmt: skip
+        for side in ("top", "right"):
+            ax.spines[side].set_visible(False)
+    return drawing
 
 
-def document(width: float, height: float, parts: list[str]) -> str:
-    """An SVG document of ``width`` x ``height`` px holding ``parts`` on white."""
-    body = "\n".join(parts)
-    return (
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0f}" height="{height:.0f}" '
-        f'viewBox="0 0 {width:.0f} {height:.0f}">\n'
-        f'<rect width="100%" height="100%" fill="white"/>\n{body}\n</svg>\n'
-    )
+def write_plot(out: Path, results: dict[str, Any]) -> list[Path]:
+    """bench.png and bench.svg in ``out``."""
+    drawing = figure(results)
+    return [save(drawing, out / "bench.png"), save(drawing, out / "bench.svg")]
 
 
-def write_plot(path: Path, results: dict[str, Any]) -> Path:
-    path.write_text(svg(results))
-    return path
+def main(argv: list[str] | None = None) -> int:
+    """Redraw bench.png and bench.svg from a saved bench.json; errors in one line, exit 2."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        print("usage: python -m mrf_occupancy_ros.bench.plot BENCH_JSON OUTDIR", file=sys.stderr)
+        return 2
+    try:
+        results = json.loads(Path(argv[0]).read_text())
+        Path(argv[1]).mkdir(parents=True, exist_ok=True)
+        written = write_plot(Path(argv[1]), results)
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        print(f"bench.plot: cannot draw {argv[0]}: {type(error).__name__}: {error}", file=sys.stderr)
+        return 2
+    print(f"bench.plot: wrote {', '.join(str(path) for path in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,23 +1,29 @@
-"""mrf_bench item 8's plot (changes.svg): per kind of change, the share of its cells that
-read right against the observing scans after the change, one line per mode and map."""
+"""mrf_bench item 8's plot (changes.png and changes.svg, matplotlib): per kind of change,
+the share of its cells that read right against the observing scans after the change, one
+line per mode and map.
+
+    python -m mrf_occupancy_ros.bench.plot_changes RESULTS_JSON OUTDIR
+
+redraws them from a saved changes.json (or a bench.json holding item 8) without rerunning.
+"""
 
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
-from typing import Any
-from xml.sax.saxutils import escape
+from typing import TYPE_CHECKING, Any
 
+from ..files.figures import new_figure, save
 from .changes import CHANGE_KINDS, LAYERS, RIGHT_SHARE
-from .plot import document, svg_text
 
-PANEL_W, PANEL_H = 190, 150
-"""Pixels of one kind's axes."""
-LEFT, TOP, GAP = 46, 56, 50
-"""Pixels left of the first axes (y ticks), above the axes (titles), between axes."""
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 COLOURS = ("#7f7f7f", "#c0392b", "#9ecae1", "#6baed6", "#3182bd", "#08519c", "#041f4a")
 """Accumulation grey, clamping red, change detection blue, darker the larger change_scans."""
-LEGEND_COLUMNS = 3
-DASHES = {"raw": "", "filtered": ' stroke-dasharray="6 4"'}
+TARGET_COLOUR = "#2e8b57"
+STYLES = {"raw": "-", "filtered": "--"}
 
 Points = list[tuple[float, float]]
 
@@ -40,71 +46,62 @@ def series(results: dict[str, Any]) -> tuple[str, int, dict[str, dict[str, dict[
     return file_name, history, lines
 
 
-def _position(x0: float, x_max: float, x: float, y: float) -> tuple[float, float]:
-    """SVG pixels of (``x`` observing scans, share ``y``) in the axes whose left edge is ``x0``."""
-    return x0 + PANEL_W * x / x_max, TOP + PANEL_H * (1.0 - y)
-
-
-def _ticks(x_max: int) -> list[int]:
-    step = 5 if x_max <= 20 else 10
-    return list(range(0, x_max + 1, step))
-
-
-def svg(results: dict[str, Any]) -> str:
-    """The whole figure, from bench.json's "changes"."""
+def figure(results: dict[str, Any]) -> Figure:
+    """The whole figure, from bench.json's "changes": one axes per kind of change (x:
+    observing scans after the change, y: share of its cells right), a line per mode and
+    map (solid raw, dashed filtered), the RIGHT_SHARE target dotted green."""
     file_name, history, lines = series(results)
-    ends = [
-        points[-1][0] for per_mode in lines.values() for maps in per_mode.values() for points in maps.values()
-    ]
-    x_max = max(ends, default=0) or 1
-    modes = list(next(iter(lines.values())))
-    title = f"8. share of a change's cells right after {history} scans of history ({file_name})"
-    parts = [svg_text(10, 20, title, weight="bold")]
-    for index, (kind, per_mode) in enumerate(lines.items()):
-        x0 = LEFT + index * (PANEL_W + GAP)
-        parts.append(svg_text(x0 + PANEL_W / 2, TOP - 10, kind, anchor="middle", weight="bold"))
-        parts.append(
-            f'<rect class="axes" x="{x0}" y="{TOP}" width="{PANEL_W}" height="{PANEL_H}" '
-            f'fill="none" stroke="#444"/>'
-        )
-        for share in (0.0, 0.5, 1.0):
-            parts.append(svg_text(x0 - 4, _position(x0, x_max, 0, share)[1] + 4, f"{share:g}", anchor="end"))
-        for tick in _ticks(x_max):
-            parts.append(
-                svg_text(_position(x0, x_max, tick, 0)[0], TOP + PANEL_H + 15, str(tick), anchor="middle")
-            )
-        _, target = _position(x0, x_max, 0, RIGHT_SHARE)
-        parts.append(
-            f'<line class="target" x1="{x0}" y1="{target:.1f}" x2="{x0 + PANEL_W}" y2="{target:.1f}" '
-            f'stroke="#2e8b57" stroke-width="1" stroke-dasharray="2 2"/>'
-        )
-        for index, mode in enumerate(modes):
-            colour = COLOURS[index % len(COLOURS)]
-            for name, points in per_mode[mode].items():
-                coordinates = " ".join("{:.1f},{:.1f}".format(*_position(x0, x_max, x, y)) for x, y in points)
-                parts.append(
-                    f'<polyline points="{coordinates}" fill="none" stroke="{colour}" stroke-width="1.5"'
-                    f"{DASHES[name]}><title>{escape(mode)}, {name}</title></polyline>"
-                )
-    bottom = TOP + PANEL_H + 34
-    parts.append(
-        svg_text(
-            LEFT, bottom, f"x: observing scans after the change; green: {RIGHT_SHARE:g} of the cells right"
-        )
+    drawing = new_figure((3.2 * len(lines) + 0.6, 3.9))
+    drawing.suptitle(
+        f"8. share of a change's cells right after {history} scans of history ({file_name})",
+        fontweight="bold",
+        fontsize=11,
     )
-    for index, mode in enumerate(modes):
-        row, column = divmod(index, LEGEND_COLUMNS)
-        x, y = LEFT + column * 220, bottom + 22 + 20 * row
-        colour = COLOURS[index % len(COLOURS)]
-        parts.append(
-            f'<line x1="{x}" y1="{y - 4}" x2="{x + 24}" y2="{y - 4}" stroke="{colour}" stroke-width="3"/>'
-        )
-        parts.append(svg_text(x + 30, y, mode))
-    below = bottom + 24 + 20 * ((len(modes) - 1) // LEGEND_COLUMNS + 1)
-    parts.append(svg_text(LEFT, below, "solid: raw map, dashed: filtered map"))
-    return document(LEFT + len(lines) * (PANEL_W + GAP), below + 12, parts)
+    axes = drawing.subplots(1, len(lines), sharey=True, squeeze=False)[0]
+    for ax, (kind, per_mode) in zip(axes, lines.items(), strict=True):
+        for index, (mode, maps) in enumerate(per_mode.items()):
+            for name, points in maps.items():
+                x, y = zip(*points, strict=True) if points else ((), ())
+                label = mode if name == "raw" else None
+                ax.plot(x, y, STYLES[name], color=COLOURS[index % len(COLOURS)], linewidth=1.5, label=label)
+        ax.axhline(RIGHT_SHARE, color=TARGET_COLOUR, linestyle=":", linewidth=1)
+        ax.set_title(kind, fontweight="bold", fontsize=10)
+        ax.set_xlabel("observing scans after the change", fontsize=9)
+        ax.set_xlim(left=0)
+        ax.set_ylim(-0.02, 1.02)
+        ax.tick_params(labelsize=8)
+    axes[0].set_ylabel("share of the cells right")
+    handles, labels = axes[0].get_legend_handles_labels()  # one line per mode
+    legend = drawing.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 7))
+    note = f"solid: raw map, dashed: filtered map; dotted green: {RIGHT_SHARE:g} of the cells right"
+    legend.set_title(note, prop={"size": 8})
+    return drawing
 
 
-def write_changes_plot(path: Path, results: dict[str, Any]) -> Path:
-    path.write_text(svg(results))
-    return path
+def write_changes_plot(out: Path, results: dict[str, Any]) -> list[Path]:
+    """changes.png and changes.svg in ``out``, from results["changes"]."""
+    drawing = figure(results)
+    return [save(drawing, out / "changes.png"), save(drawing, out / "changes.svg")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Redraw changes.png and .svg from changes.json or bench.json; errors in one line, exit 2."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        print("usage: python -m mrf_occupancy_ros.bench.plot_changes RESULTS_JSON OUTDIR", file=sys.stderr)
+        return 2
+    try:
+        loaded = json.loads(Path(argv[0]).read_text())
+        if "changes" not in loaded:
+            raise KeyError("no item 8 ('changes') in it")
+        Path(argv[1]).mkdir(parents=True, exist_ok=True)
+        written = write_changes_plot(Path(argv[1]), loaded["changes"])
+    except (OSError, ValueError, KeyError, TypeError, StopIteration) as error:
+        print(f"bench.plot_changes: cannot draw {argv[0]}: {type(error).__name__}: {error}", file=sys.stderr)
+        return 2
+    print(f"bench.plot_changes: wrote {', '.join(str(path) for path in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

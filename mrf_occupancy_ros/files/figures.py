@@ -172,9 +172,13 @@ def new_figure(inches: tuple[float, float]) -> Figure:
 
 
 def save(figure: Figure, path: str | Path) -> Path:
-    """Write ``figure`` at DPI as PNG or SVG (by the suffix), without the date or version
-    of the software in the file, so that one machine writes the same bytes every time."""
+    """Write ``figure`` at DPI as PNG or SVG (by the suffix; an SVG keeps its text as text),
+    without the date or version of the software in the file, so that one machine writes
+    the same bytes every time."""
+    from matplotlib import rc_context
+
     path = Path(path)
     metadata = {"Software": None} if path.suffix == ".png" else {"Creator": None, "Date": None}
-    figure.savefig(path, dpi=DPI, metadata=metadata)
+    with rc_context({"svg.fonttype": "none", "svg.hashsalt": "mrf_occupancy_ros"}):
+        figure.savefig(path, dpi=DPI, metadata=metadata)
     return path

@@ -102,7 +102,7 @@ def test_cpu_seconds_are_the_user_and_system_time_the_kernel_counts():
         burner.communicate("", timeout=60)
 
 
-def test_the_command_writes_json_markdown_and_svg(tmp_path, capsys):
+def test_the_command_writes_json_markdown_and_figures(tmp_path, capsys):
     out = tmp_path / "bench"
     bench.main(
         [
@@ -145,7 +145,7 @@ def test_the_command_writes_json_markdown_and_svg(tmp_path, capsys):
         table.startswith("| item | measured | target |") and "5. bytes per map cell | 13.00 | <= 12" in table
     )
     svg = ElementTree.parse(out / "bench.svg").getroot()
-    assert svg.tag.endswith("svg") and len(svg.findall("{http://www.w3.org/2000/svg}rect")) > 8
+    assert svg.tag.endswith("svg") and (out / "bench.png").read_bytes().startswith(b"\x89PNG")
     assert "wrote" in capsys.readouterr().out
 
 
