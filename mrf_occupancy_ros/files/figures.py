@@ -25,10 +25,11 @@ if TYPE_CHECKING:
 DPI = 100
 """Pixels per inch of every saved figure (the figures' sizes are fixed in inches)."""
 PANEL_INCHES = 4.0
-"""Width of one map panel (inches) in a figure of at most three columns."""
+"""Width of one map panel (inches) in a figure of at most three columns, wider (up to the
+limits below) for maps of more cells than it has pixels."""
 MAX_WIDTH_INCHES = 16.0
 """Widest figure: more columns make narrower panels."""
-MAX_PANEL_INCHES = 6.0
+MAX_PANEL_INCHES = 8.0
 """Highest panel: a tall map is drawn narrower."""
 PATH_COLOUR = "#e8001c"
 """The robot's path: a red that no grey level of a map is."""
@@ -96,14 +97,14 @@ def map_figure(
     x0, y0, x1, y1 = limits or known_limits([v for row in grid for v in row], resolution, origin)
     columns = max(len(row) for row in grid)
     aspect = max((y1 - y0) / (x1 - x0), 0.1)
-    panel_w = min(PANEL_INCHES * (2 if columns == 1 else 1), MAX_WIDTH_INCHES / columns)
-    panel_w = min(panel_w, MAX_PANEL_INCHES / aspect)
+    cells_across = (x1 - x0) / resolution
+    wanted = max(PANEL_INCHES * (2 if columns == 1 else 1), cells_across / DPI)  # >= 1 px per cell
+    panel_w = min(wanted, MAX_WIDTH_INCHES / columns, MAX_PANEL_INCHES / aspect)
     text_lines = (title.count("\n") + 1 if title else 0) + (1 if paths else 0)
     figure = new_figure(
-        (panel_w * columns + 0.8, (panel_w * aspect + 0.55) * len(grid) + 0.25 * text_lines + 0.5)
+        (panel_w * columns + 0.8, ((panel_w - 0.3) * aspect + 0.5) * len(grid) + 0.25 * text_lines + 0.5)
     )
     axes = figure.subplots(len(grid), columns, sharex=True, sharey=True, squeeze=False)
-    cells_across = (x1 - x0) / resolution
     interpolation = "nearest" if panel_w * DPI >= cells_across else "antialiased"
     bar = scale_bar_length(x1 - x0)
     for row_index, (row, row_labels) in enumerate(zip(grid, labels, strict=True)):
@@ -121,7 +122,7 @@ def map_figure(
                 extent=(left, right, bottom, top),
                 interpolation=interpolation,
             )
-            drawn = [ax.plot(path[:, 0], path[:, 1], color=PATH_COLOUR, linewidth=1.2)[0] for path in paths]
+            drawn = [ax.plot(path[:, 0], path[:, 1], color=PATH_COLOUR, linewidth=1.0)[0] for path in paths]
             ax.set_xlim(x0, x1)
             ax.set_ylim(y0, y1)
             ax.set_title(row_labels[column], fontsize=10, loc="left")

@@ -37,6 +37,15 @@ def is_red(rgb: np.ndarray) -> bool:
     return bool(rgb[0] > 180 and rgb[1] < 90 and rgb[2] < 90)
 
 
+def red_at(ax, x: float, y: float, pixels: np.ndarray) -> bool:
+    """The path's red is drawn at the pixel of (x, y) m or one of its 8 neighbours (a line
+    of 1.4 px between two pixel centres is red in neither of them)."""
+    column, row_from_bottom = ax.transData.transform((x, y))
+    row, column = int(pixels.shape[0] - row_from_bottom), int(column)
+    block = pixels[row - 1 : row + 2, column - 1 : column + 2].reshape(-1, 3)
+    return any(is_red(rgb) for rgb in block)
+
+
 def drawn(figure, tmp_path, name="figure.png") -> np.ndarray:
     pixels = read_png(save(figure, tmp_path / name))
     assert pixels.shape[:2] == tuple(reversed(figure.canvas.get_width_height()))
@@ -54,8 +63,8 @@ def test_a_map_is_drawn_in_metres_of_its_frame_with_its_path_over_it(tmp_path):
         assert pixel_at(ax, 1.05, 3.05, pixels).max() < 40 and pixel_at(ax, 1.95, 3.45, pixels).max() < 40
         assert pixel_at(ax, 2.5, 3.25, pixels).min() > 240  # beside it, free: white
         assert pixel_at(ax, 1.5, 3.75, pixels).min() > 240
-        assert is_red(pixel_at(ax, 0.0, 2.5, pixels)) and is_red(pixel_at(ax, 0.5, 4.0, pixels))
-        assert not is_red(pixel_at(ax, 0.0, 3.5, pixels))
+        assert red_at(ax, 0.0, 2.5, pixels) and red_at(ax, 0.5, 4.0, pixels)
+        assert not red_at(ax, 0.0, 3.5, pixels) and not red_at(ax, 0.0, 2.7, pixels)
     assert figure.axes[1].get_xlabel() == "x (m)" and figure.axes[0].get_ylabel() == "y (m)"
     ticks = figure.axes[0].get_xticks()
     assert ticks.min() >= -1.0 and ticks.max() <= 3.0 and 1.0 in ticks  # metres, not cells
@@ -113,6 +122,6 @@ def test_maps_png_shows_raw_and_filtered_and_the_path_titled_by_bag_scans_and_pa
     raw_ax, filtered_ax = figure.axes
     assert pixel_at(raw_ax, 1.5, 3.25, pixels).max() < 40
     assert pixel_at(filtered_ax, 1.5, 3.25, pixels).min() > 240
-    assert is_red(pixel_at(filtered_ax, 0.0, 2.5, pixels))
+    assert red_at(filtered_ax, 0.0, 2.5, pixels)
     plain = maps_figure(maps, defaults(), ["a.mcap", "b.mcap", "c.mcap", "d.mcap"], 7).get_suptitle()
     assert plain.startswith("a.mcap, b.mcap, c.mcap and 1 more: 7 scans") and plain.endswith("no clamp")
