@@ -7,23 +7,26 @@ room as it was, then the doorway in the partition closes, the box is taken away 
 cabinet moves) with config/real_lidar.yaml in three modes (bench.changes.modes:
 accumulation, OctoMap's clamping, change detection with change_scans CHANGE_SCANS), once
 per mode, and draws one row per mode: the raw maps, then the filtered maps, just before
-the change and MOMENTS scans after it, cropped to the box, the partition and its door.
+the change and MOMENTS scans after it, in metres of the world's frame, cropped to the box,
+the partition and its door (matplotlib: files.figures.map_figure).
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mrf_occupancy_ros.bags.replay import package_share
 from mrf_occupancy_ros.bench.changes import LAYERS, Recording, WorldWindow, modes, room_recording
 from mrf_occupancy_ros.core.mapper import OnlineMapper
-from mrf_occupancy_ros.evaluation.truth import World
-from mrf_occupancy_ros.files.figures import panel_grid
-from mrf_occupancy_ros.files.map_io import write_png
+from mrf_occupancy_ros.files.figures import map_figure, save
 from mrf_occupancy_ros.files.params import Value, load_params_file, mapper_config
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 HISTORY = 600
 """Scans of history before the change."""
@@ -32,8 +35,6 @@ MOMENTS = (0, 5, 20)
 CHANGE_SCANS = 10
 CROP = (2.5, 2.5, 9.5, 5.5)
 """x0, y0, x1, y1 (m, the world's frame) drawn: the box, the partition and its door."""
-ZOOM = 2
-"""Pixels per cell."""
 
 
 def snapshots(
@@ -55,25 +56,27 @@ def snapshots(
     return out
 
 
-def crop_slices(world: World, crop: tuple[float, float, float, float] = CROP) -> tuple[slice, slice]:
-    """Row and column slices of the world's grid covering ``crop`` (m)."""
-    x0, y0, x1, y1 = (round((v - o) / world.resolution) for v, o in zip(crop, world.origin * 2, strict=True))
-    return slice(y0, y1), slice(x0, x1)
-
-
 def panel_label(layer: str, moment: int) -> str:
     return f"{layer}, before" if moment == 0 else f"{layer}, +{moment} scans"
 
 
 def door_figure(
     recording: Recording, history: int, values: dict[str, Value], moments: tuple[int, ...] = MOMENTS
-) -> np.ndarray:
-    """The grey image: one row per mode, the raw maps at ``moments`` then the filtered ones."""
-    rows, cols = crop_slices(recording.world.base)
+) -> Figure:
+    """One row per mode: the raw maps at ``moments``, then the filtered ones, over CROP."""
+    world = recording.world.base
     maps = snapshots(recording, history, values, moments)
-    grid = [[snap[name][rows, cols] for name in LAYERS for snap in taken] for taken in maps.values()]
+    grid = [[snap[name] for name in LAYERS for snap in taken] for taken in maps.values()]
     labels = [[panel_label(name, moment) for name in LAYERS for moment in moments]] * len(maps)
-    return panel_grid(grid, labels, recording.world.base.resolution, ZOOM, titles=list(maps))
+    title = (
+        f"After {history} scans of a room, its door closes, the box goes and the cabinet moves. "
+        f"Rows: accumulation, OctoMap's clamping, change detection (change_scans {CHANGE_SCANS})\n"
+        f"{values['resolution']:g} m cells, {values['filter_mode']} filter, "
+        f"p_hit {values['p_hit']:g}, p_miss {values['p_miss']:g} (config/real_lidar.yaml)"
+    )
+    return map_figure(
+        grid, labels, world.resolution, world.origin, limits=CROP, title=title, row_titles=list(maps)
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
             "change_figure: config/real_lidar.yaml is not in the source tree or AMENT_PREFIX_PATH"
         )
     (docs / "figures").mkdir(parents=True, exist_ok=True)
-    image = door_figure(room_recording(HISTORY), HISTORY, load_params_file(params))
-    path = write_png(docs / "figures" / "door_closing.png", image)
+    figure = door_figure(room_recording(HISTORY), HISTORY, load_params_file(params))
+    path = save(figure, docs / "figures" / "door_closing.png")
     print(f"change_figure: wrote {path}")
     return 0
 

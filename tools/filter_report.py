@@ -4,8 +4,9 @@ simulated world's maps under each filter mode."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,11 +15,14 @@ from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import FilterMode
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import World
-from mrf_occupancy_ros.files.figures import write_side_by_side
+from mrf_occupancy_ros.files.figures import save, side_by_side
 
 from .filter_variants import GATED, HEADLINE, HELDOUT_SWEEP, PAPER, SEED_VARIANTS, SWEEP
 from .heldout_maps import table as heldout_table
 from .heldout_maps import wins
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 BEGIN, END = "<!-- RESULTS BEGIN (python -m tools.filter_study) -->", "<!-- RESULTS END -->"
 SIM_COLUMNS = (
@@ -32,17 +36,29 @@ SIM_COLUMNS = (
 """(metric key, column label, format) of the simulated worlds' tables."""
 
 
-def modes_figure(path: Path, truth: World, raw: OnlineMapper, maps: dict[str, OnlineMapper]) -> Path:
-    """A PNG of the ground truth, ``raw``'s raw map and the published map of each of ``maps``
-    (label: online mapper of the same scans at the raw map's resolution, so on the same
-    lattice; a mode with a wider margin grows another grid, shown over the raw map's box)."""
+def modes_figure(
+    path: Path,
+    truth: World,
+    raw: OnlineMapper,
+    maps: dict[str, OnlineMapper],
+    paths: Sequence[np.ndarray] = (),
+    title: str = "the ground truth, the raw map and each filter mode's map",
+) -> Figure:
+    """A PNG at ``path`` of the ground truth, ``raw``'s raw map and the published map of each
+    of ``maps`` (label: online mapper of the same scans at the raw map's resolution, so on
+    the same lattice; a mode with a wider margin grows another grid, shown over the raw
+    map's box), in metres of the maps' frame, the laser's ``paths`` over them, under
+    ``title``; returns the figure drawn."""
     values = [truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin), raw.raw_values]
     for label, mapper in maps.items():
         if mapper.resolution != raw.resolution:
             raise ValueError(f"the {label} map is not on the raw map's lattice")
         values.append(_on_box(mapper, raw.grid.box))
     path.parent.mkdir(parents=True, exist_ok=True)
-    return write_side_by_side(path, values, ["truth", "raw", *maps], raw.resolution)
+    labels = ["truth", "raw", *maps]
+    figure = side_by_side(values, labels, raw.resolution, raw.origin, title=title, paths=paths)
+    save(figure, path)
+    return figure
 
 
 def _on_box(mapper: OnlineMapper, box: CellBox) -> np.ndarray:

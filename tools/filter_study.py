@@ -107,7 +107,8 @@ def world_metrics(
 
 def simulated_world(name: str, repeats: int, figure: Path | None = None) -> dict[str, Any]:
     """Metrics of the raw map, every sweep variant and the online headline maps of one world;
-    with ``figure``, a PNG there of its truth, raw, paper, gated and edge maps (modes_figure)."""
+    with ``figure``, a PNG there of its truth, raw, paper, gated and edge maps and the
+    laser's path (modes_figure)."""
     bag, params_path = bundled_bag(name)
     values = load_params_file(params_path)
     plan = plan_bag(bag)
@@ -122,7 +123,8 @@ def simulated_world(name: str, repeats: int, figure: Path | None = None) -> dict
     headline = map_headline(run, repeats)
     if figure is not None:
         shown = {"paper": headline.maps[PAPER], "gated": headline.maps[GATED], "edge": headline.maps[EDGE]}
-        modes_figure(figure, truth, mapper, shown)
+        title = f"{name} (bags/{name}_params.yaml): the ground truth, the raw map and three filter modes"
+        modes_figure(figure, truth, mapper, shown, base.paths, title)
     return {
         "raw": world_metrics(truth, seen, mapper, mapper.raw_values, mapper.raw),
         "sweep": {

@@ -32,15 +32,15 @@ from typing import Any
 
 import numpy as np
 
-from mrf_occupancy_ros.bags.mapping import map_bags
+from mrf_occupancy_ros.bags.mapping import TrackedMapper, map_bags
+from mrf_occupancy_ros.bags.outputs import figure_title
 from mrf_occupancy_ros.bags.plan import PlanOptions, plan_bag
 from mrf_occupancy_ros.bench.recordings import bag_source, log_source, scores, split_map
-from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import FilterMode
 from mrf_occupancy_ros.datasets.carmen import CarmenLog, parse_log, read_lines
 from mrf_occupancy_ros.datasets.carmen_import import import_log
 from mrf_occupancy_ros.errors import BagError, CarmenError, ParamsError, ReplayError
-from mrf_occupancy_ros.files.figures import write_side_by_side
+from mrf_occupancy_ros.files.figures import save, side_by_side
 from mrf_occupancy_ros.files.params import Value, load_params_file
 
 from .heldout_maps import table as heldout_table
@@ -102,7 +102,7 @@ def consistency(
     )
 
 
-def map_log(path: Path, values: dict[str, Value], workdir: Path) -> tuple[OnlineMapper, CarmenLog, float]:
+def map_log(path: Path, values: dict[str, Value], workdir: Path) -> tuple[TrackedMapper, CarmenLog, float]:
     """Import and replay one log; returns the final mapper, the parsed log and the replay
     wall time in seconds."""
     log = parse_log(read_lines(path))
@@ -110,11 +110,11 @@ def map_log(path: Path, values: dict[str, Value], workdir: Path) -> tuple[Online
     import_log(log, bag)
     plan = plan_bag(bag, PlanOptions(pose_topic="/pose"))
     started = time.perf_counter()
-    result = map_bags([plan], values)
-    return result.mapper, log, time.perf_counter() - started
+    mapper = map_bags([plan], values).runs[0].mapper
+    return mapper, log, time.perf_counter() - started
 
 
-def evaluate(path: Path, values: dict[str, Value], workdir: Path) -> tuple[DatasetResult, OnlineMapper]:
+def evaluate(path: Path, values: dict[str, Value], workdir: Path) -> tuple[DatasetResult, TrackedMapper]:
     mapper, log, seconds = map_log(path, values, workdir)
     max_range = float(values["max_range"]) or np.inf
     endpoints = log_endpoints(log, max_range)
@@ -141,7 +141,7 @@ class BagResult:
     notes: tuple[str, ...]
 
 
-def map_bag_file(path: Path, values: dict[str, Value]) -> tuple[BagResult, OnlineMapper]:
+def map_bag_file(path: Path, values: dict[str, Value]) -> tuple[BagResult, TrackedMapper]:
     """Plan (detect) and map one bag as mrf_replay does with no options but --params."""
     started = time.perf_counter()
     plan = plan_bag(path, PlanOptions(preferred_fixed_frame=str(values["map_frame"])))
@@ -152,7 +152,19 @@ def map_bag_file(path: Path, values: dict[str, Value]) -> tuple[BagResult, Onlin
         path.parent.name, plan.scan_count, stats.scans_integrated, round(seconds, 2), plan.scan_topics,
         plan.pose_source, plan.fixed_frame, plan.notes,
     )  # fmt: skip
-    return row, result.mapper
+    return row, result.runs[0].mapper
+
+
+def write_figure(path: Path, name: str, mapper: TrackedMapper, values: dict[str, Value]) -> Path:
+    """A PNG of the raw beside the filtered map, in metres of the map's frame, with the
+    laser's path over them."""
+    title = figure_title([name], len(mapper.path), values)
+    laser = np.array(mapper.path, dtype=np.float64).reshape(-1, 2)
+    raw, filtered = mapper.raw_values, mapper.filtered_values
+    figure = side_by_side(
+        [raw, filtered], ["raw", "filtered"], mapper.resolution, mapper.origin, title=title, paths=[laser]
+    )
+    return save(figure, path)
 
 
 def bag_table(results: list[BagResult]) -> str:
@@ -220,12 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             for path in logs:
                 result, mapper = evaluate(path, values, Path(workdir))
                 results.append(result)
-                write_side_by_side(
-                    args.out / f"{result.name}.png",
-                    [mapper.raw_values, mapper.filtered_values],
-                    ["RAW", "FILTERED"],
-                    mapper.resolution,
-                )
+                write_figure(args.out / f"{result.name}.png", result.name, mapper, values)
                 print(
                     f"{result.name}: {result.scans} scans, {result.scans_per_second} scans/s", file=sys.stderr
                 )
@@ -234,8 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in sorted(args.bags.glob("*/*.bag")):
             row, mapper = map_bag_file(path, values)
             bag_results.append(row)
-            layers = [mapper.raw_values, mapper.filtered_values]
-            write_side_by_side(args.out / f"{row.name}.png", layers, ["RAW", "FILTERED"], mapper.resolution)
+            write_figure(args.out / f"{row.name}.png", row.name, mapper, values)
             print(f"{row.name}: {row.integrated}/{row.scans} scans, {row.pose_source}", file=sys.stderr)
     except (CarmenError, BagError, ReplayError, ParamsError, OSError) as error:
         print(f"real_data: {error}", file=sys.stderr)

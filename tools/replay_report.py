@@ -4,7 +4,7 @@
 
 Maps each bundled bag (``bags/corridor``, ``bags/office``) offline with its params file
 through ``mrf_replay`` (outputs in DOCS_DIR/../mrf_output/report/<bag>), draws
-DOCS_DIR/figures/<bag>_maps.png (ground truth, raw, filtered) and writes DOCS_DIR/replay.md
+DOCS_DIR/figures/<bag>_maps.png (ground truth, raw, filtered, in metres) and writes DOCS_DIR/replay.md
 with the metrics table and, from the numbers, whether the filtered map beats the raw one
 where the paper says it should. Everything in replay.md comes from this run.
 """
@@ -18,13 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from mrf_occupancy_ros.bags.outputs import figure_title
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.replay import bundled_bag
 from mrf_occupancy_ros.bags.replay import main as replay_main
 from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import truth_from_grid
-from mrf_occupancy_ros.files.figures import write_side_by_side
+from mrf_occupancy_ros.files.figures import save, side_by_side
 
 BAGS = ("corridor", "office")
 METRICS = (
@@ -110,7 +111,8 @@ def write_report(docs: Path, summaries: dict[str, dict[str, Any]]) -> Path:
     lines += [
         "Figures: ground truth (top or left), the raw log-odds map (eq. 5) and the MRF-filtered",
         "map (eq. 19, paper kernel n_v = 3, sigma^2 = 0.25), OccupancyGrid trinary values:",
-        "black occupied (p > 0.65), white free (p < 0.25), grey unknown.",
+        "black occupied (p > 0.65), white free (p < 0.25), grey unknown; axes in metres of the",
+        "map frame.",
         "",
         "| bag | scans | cells observable | map | " + " | ".join(label for _, label, _ in METRICS) + " |",
         "|---|---|---|---|" + "---|" * len(METRICS),
@@ -185,10 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, summary in summaries.items():
         raw, filtered, resolution, origin = final_maps(summary["out"] / "maps.mcap")
         truth = truth_on_lattice(summary["bag"], raw.shape, resolution, origin)
-        maps = [truth, raw, filtered]
-        write_side_by_side(
-            docs / "figures" / f"{name}_maps.png", maps, ["truth", "raw", "filtered"], resolution
+        title = figure_title([name], summary["scans_integrated"], summary["parameters"])
+        figure = side_by_side(
+            [truth, raw, filtered], ["truth", "raw", "filtered"], resolution, origin, title=title
         )
+        save(figure, docs / "figures" / f"{name}_maps.png")
     path = write_report(docs, summaries)
     print(f"report: wrote {path} and {len(summaries)} figures in {docs / 'figures'}")
     return 0

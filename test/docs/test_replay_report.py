@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
+from support.images import read_png
 from support.paths import DOCS
 from tools.replay_report import main
 
@@ -25,7 +28,10 @@ def test_report_regenerates_the_committed_metrics_table_and_figures(tmp_path):
     )
     assert rows[1].endswith(f"| {summary['metrics']['filtered']['brier']:.4f} |")
     for name in ("corridor", "office"):
-        figure = docs / "figures" / f"{name}_maps.png"
-        assert figure.read_bytes().startswith(b"\x89PNG") and f"figures/{name}_maps.png" in report
+        assert f"figures/{name}_maps.png" in report
+        drawn = read_png(docs / "figures" / f"{name}_maps.png").astype(int)
+        committed = read_png(DOCS / "figures" / f"{name}_maps.png").astype(int)
+        assert drawn.shape == committed.shape  # the committed figure is current
+        assert np.abs(drawn - committed).mean() < 1.0
     assert metric_rows((DOCS / "replay.md").read_text()) == rows  # the committed table is current
     assert "lowers the Brier score (0.1304 -> 0.0926)" in report

@@ -17,8 +17,7 @@ from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine, FilterMode
 from mrf_occupancy_ros.evaluation.metrics import truth_values
 from mrf_occupancy_ros.evaluation.truth import World
-from mrf_occupancy_ros.files.figures import side_by_side
-from support.images import parse_png
+from support.images import pixel_at, read_png
 from support.scans import hokuyo_like
 from tools.filter_report import BEGIN, END, modes_figure, seed_markdown, targets, write_results
 from tools.filter_study import seed_runs, simulated_world
@@ -265,13 +264,25 @@ def test_the_modes_figure_shows_truth_raw_and_each_mode_on_one_lattice(tmp_path)
     occupied = np.zeros((10, 20), dtype=bool)
     occupied[2, 5] = True  # 1.0 m east and 2.0 m north of the map's origin, in the truth's grid
     truth = World("t", occupied, 0.1, (raw.origin[0] + 1.0, raw.origin[1] + 2.0))
-    _, pixels = parse_png(modes_figure(tmp_path / "f" / "modes.png", truth, raw, maps))
+    figure = modes_figure(tmp_path / "f" / "modes.png", truth, raw, maps)
+    pixels = read_png(tmp_path / "f" / "modes.png")
     truth_panel = truth_values(truth, raw.raw_values.shape, raw.resolution, raw.origin)
     assert truth_panel[22, 15] == 100 and (truth_panel == 100).sum() == 1  # row 20 + 2, column 10 + 5
     assert (truth_panel == 0).sum() == occupied.size - 1 and truth_panel[0, 0] == -1  # outside: unknown
-    panels = [truth_panel, raw.raw_values, maps["linear"].filtered_values, maps["gated"].filtered_values]
-    labels = ["truth", "raw", "linear", "gated"]
-    np.testing.assert_array_equal(pixels, side_by_side(panels, labels, raw.resolution))
+    assert [ax.get_title(loc="left") for ax in figure.axes] == ["truth", "raw", "linear", "gated"]
+    truth_ax = figure.axes[0]
+    x, y = raw.origin[0] + 1.55, raw.origin[1] + 2.25  # the occupied cell's centre (cell 15, 22), map frame
+    assert pixel_at(truth_ax, x, y, pixels).max() < 40
+    assert (
+        pixel_at(truth_ax, x + 0.2, y, pixels).min() > 240
+        and pixel_at(truth_ax, x, y + 0.2, pixels).min() > 240
+    )
+    for ax, values in zip(
+        figure.axes[1:], [raw.raw_values, *(m.filtered_values for m in maps.values())], strict=True
+    ):
+        row, col = np.argwhere(values == 100)[0]  # an occupied cell of each map is drawn black
+        centre = (raw.origin[0] + (col + 0.5) * raw.resolution, raw.origin[1] + (row + 0.5) * raw.resolution)
+        assert pixel_at(ax, *centre, pixels).max() < 40
     elsewhere = OnlineMapper(MapperConfig(resolution=0.2))  # another lattice
     elsewhere.insert_scan(*scans[0])
     with pytest.raises(ValueError, match="not on the raw map's lattice"):
