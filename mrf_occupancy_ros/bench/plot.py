@@ -20,9 +20,8 @@ if TYPE_CHECKING:
 
 COLOURS = ("#3b6ea8", "#9db7d5")
 TARGET_COLOUR = "#c0392b"
-PANEL_INCHES = 0.5
-"""Height of a panel per bar, plus ROW_INCHES for its title."""
-ROW_INCHES = 0.55
+BAR_INCHES, TITLE_INCHES = 0.5, 0.55
+"""Height of a panel: BAR_INCHES per bar, plus TITLE_INCHES for its title and axis."""
 
 Bar = tuple[str, float]
 
@@ -85,7 +84,7 @@ def figure(results: dict[str, Any]) -> Figure:
     """The whole figure: a title naming the machine, then one bar panel per item, its
     target a dashed red line."""
     items = panels(results)
-    heights = [len(bars) * PANEL_INCHES + ROW_INCHES for _, bars, _ in items]
+    heights = [len(bars) * BAR_INCHES + TITLE_INCHES for _, bars, _ in items]
     drawing = new_figure((8.0, sum(heights) + 0.5))
     machine = results["machine"]
     drawing.suptitle(

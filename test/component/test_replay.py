@@ -20,6 +20,7 @@ from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.files.map_io import read_pgm
 from mrf_occupancy_ros.files.params import load_params_file
 from mrf_occupancy_ros.sim.cli import simulate
+from support.images import read_png
 from support.installed import installed_script
 from support.paths import CORRIDOR, CORRIDOR_PARAMS
 
@@ -69,8 +70,9 @@ def test_map_files_hold_the_final_maps_of_the_timeline(corridor_run):
         np.testing.assert_array_equal(pixels == 0, values == 100)
         np.testing.assert_array_equal(pixels == 254, values == 0)
     assert np.count_nonzero(grids["/map_raw"] >= 0) == summary["map"]["known_cells_raw"]
-    png = (out / "maps.png").read_bytes()
-    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 1000
+    pixels = read_png(out / "maps.png").astype(int)
+    red = (pixels[:, :, 0] > 180) & (pixels[:, :, 1] < 90) & (pixels[:, :, 2] < 90)
+    assert red.sum() > 2 * 500  # the laser's path, about 9.5 m long, over both maps
 
 
 def test_maps_mcap_holds_the_final_pair_zstd_compressed_by_default(corridor_run):
