@@ -32,7 +32,7 @@ HISTORY = 600
 """Scans of history before the change."""
 MOMENTS = (0, 5, 20)
 """Scans after the change at which the maps are drawn (0: just before it)."""
-CHANGE_SCANS = 10
+CHANGE_SCANS = 5  # docs/changes.md: the recommended point
 CROP = (2.5, 2.5, 9.5, 5.5)
 """x0, y0, x1, y1 (m, the world's frame) drawn: the box, the partition and its door."""
 

@@ -22,7 +22,7 @@ def test_the_closed_door_shows_in_detection_after_20_scans_and_not_in_accumulati
     world = recording.world.base
     assert world.origin == (0.0, 0.0)
     panels = np.array(figure.axes).reshape(3, 2 * len(MOMENTS))  # 3 modes x (raw, filtered) x moments
-    assert [ax.get_ylabel().split("\n")[0] for ax in panels[:, 0]] == ["accumulate", "clamp", "detect 10"]
+    assert [ax.get_ylabel().split("\n")[0] for ax in panels[:, 0]] == ["accumulate", "clamp", "detect 5"]
     assert panels[0, -1].get_title(loc="left") == f"filtered, +{MOMENTS[-1]} scans"
     for ax in panels.flat:
         assert (*ax.get_xlim(), *ax.get_ylim()) == pytest.approx((CROP[0], CROP[2], CROP[1], CROP[3]))
