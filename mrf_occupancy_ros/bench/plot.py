@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -119,21 +120,38 @@ def write_plot(out: Path, results: dict[str, Any]) -> list[Path]:
     return [save(drawing, out / "bench.png"), save(drawing, out / "bench.svg")]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Redraw bench.png and bench.svg from a saved bench.json; errors in one line, exit 2."""
+def redraw(
+    program: str,
+    argv: list[str] | None,
+    write: Callable[[Path, dict[str, Any]], list[Path]],
+    part: tuple[str, str] | None = None,
+) -> int:
+    """``python -m mrf_occupancy_ros.bench.PROGRAM RESULTS_JSON OUTDIR``: ``write`` the
+    figures of a saved results file (of its ``part``: key and what it is, if given) into
+    OUTDIR; errors in one line on stderr, exit 2."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 2:
-        print("usage: python -m mrf_occupancy_ros.bench.plot BENCH_JSON OUTDIR", file=sys.stderr)
+        print(f"usage: python -m mrf_occupancy_ros.bench.{program} RESULTS_JSON OUTDIR", file=sys.stderr)
         return 2
     try:
         results = json.loads(Path(argv[0]).read_text())
+        if part is not None:
+            key, what = part
+            if key not in results:
+                raise KeyError(f"no {what} ({key!r}) in it")
+            results = results[key]
         Path(argv[1]).mkdir(parents=True, exist_ok=True)
-        written = write_plot(Path(argv[1]), results)
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        print(f"bench.plot: cannot draw {argv[0]}: {type(error).__name__}: {error}", file=sys.stderr)
+        written = write(Path(argv[1]), results)
+    except (OSError, ValueError, KeyError, TypeError, StopIteration) as error:
+        print(f"bench.{program}: cannot draw {argv[0]}: {type(error).__name__}: {error}", file=sys.stderr)
         return 2
-    print(f"bench.plot: wrote {', '.join(str(path) for path in written)}")
+    print(f"bench.{program}: wrote {', '.join(str(path) for path in written)}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Redraw bench.png and bench.svg from a saved bench.json."""
+    return redraw("plot", argv, write_plot)
 
 
 if __name__ == "__main__":

@@ -9,13 +9,13 @@ redraws them from a saved changes.json (or a bench.json holding item 8) without 
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..files.figures import new_figure, save
 from .changes import CHANGE_KINDS, LAYERS, RIGHT_SHARE
+from .plot import redraw
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -85,22 +85,8 @@ def write_changes_plot(out: Path, results: dict[str, Any]) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Redraw changes.png and .svg from changes.json or bench.json; errors in one line, exit 2."""
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 2:
-        print("usage: python -m mrf_occupancy_ros.bench.plot_changes RESULTS_JSON OUTDIR", file=sys.stderr)
-        return 2
-    try:
-        loaded = json.loads(Path(argv[0]).read_text())
-        if "changes" not in loaded:
-            raise KeyError("no item 8 ('changes') in it")
-        Path(argv[1]).mkdir(parents=True, exist_ok=True)
-        written = write_changes_plot(Path(argv[1]), loaded["changes"])
-    except (OSError, ValueError, KeyError, TypeError, StopIteration) as error:
-        print(f"bench.plot_changes: cannot draw {argv[0]}: {type(error).__name__}: {error}", file=sys.stderr)
-        return 2
-    print(f"bench.plot_changes: wrote {', '.join(str(path) for path in written)}")
-    return 0
+    """Redraw changes.png and .svg from changes.json or bench.json."""
+    return redraw("plot_changes", argv, write_changes_plot, part=("changes", "item 8"))
 
 
 if __name__ == "__main__":
