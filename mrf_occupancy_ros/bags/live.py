@@ -225,6 +225,10 @@ def live_replay(
             "equal_to_offline": equal,
         },
     }
+    diagnosis = recorder.diagnostics.get("diagnosis")  # the node's, under 90 % integrated
+    summary["diagnosis"] = [f"{plan.path.name}: {diagnosis}"] if diagnosis else []
+    if diagnosis:
+        print(f"mrf_replay: {plan.path.name}: {diagnosis}", file=sys.stderr)
     return summary, maps, offline.truth, offline.views
 
 

@@ -20,6 +20,7 @@ from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.replay import main
 from mrf_occupancy_ros.bags.typestore import grid_values
 from mrf_occupancy_ros.sim.cli import Shape, simulate
+from mrf_occupancy_ros.sim.cli import main as simulate_cli
 from support.dds import dds_environment, next_domain_id
 from support.installed import installed_script
 from support.paths import BAGS, CORRIDOR, CORRIDOR_PARAMS
@@ -174,3 +175,18 @@ def test_a_node_whose_numba_cache_is_empty_maps_at_once_and_loses_no_scan(tmp_pa
 def test_live_takes_one_bag(tmp_path):
     run = live([str(CORRIDOR), str(BAGS / "office"), "--out", str(tmp_path)], next_domain_id())
     assert run.returncode == 2 and run.stderr == "mrf_replay: --live replays one bag at a time\n"
+
+
+def test_live_says_the_nodes_diagnosis_when_scans_are_lost(tmp_path):
+    """A localiser started 3 s into the bag: the node integrates 83 of 96 scans in map and
+    says why in /diagnostics; the live replay prints that line and keeps it in summary.json."""
+    bag = tmp_path / "late"
+    options = ["--seed", "3", "--pose-type", "tf", "--late-localiser", "3"]
+    assert simulate_cli(["corridor", str(bag), *options]) == 0
+    run = live([str(bag), "--params", str(CORRIDOR_PARAMS), "--out", str(tmp_path / "out")], next_domain_id())
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["scans_integrated"] < 96 and summary["scans_rejected"]["tf_not_connected"] > 0
+    (diagnosis,) = summary["diagnosis"]
+    assert diagnosis.startswith(f"late: {summary['scans_integrated']}/96 scans integrated: tf_not_connected")
+    assert "map -> odom starts" in diagnosis and f"mrf_replay: {diagnosis}\n" in run.stderr
