@@ -56,3 +56,6 @@
     on_bad_state: refuse                       # [start] Unusable state file (truncated, damaged, foreign,
                                                # other parameters): refuse (exit 2) or start_fresh
                                                # (the file is renamed <name>.bad-<time>, the map starts empty).
+    # Live view.
+    foxglove_port: 0                           # [start] WebSocket port of the Foxglove live view
+                                               # (Foxglove: Open connection, ws://host:PORT), 0 = off.

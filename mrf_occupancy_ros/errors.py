@@ -129,3 +129,8 @@ class StartupError(Exception):
 
 class LiveError(RuntimeError):
     """The benchmark's live measurement could not run (the node did not start or match)."""
+
+
+class ViewError(Exception):
+    """The Foxglove live view cannot be served: the SDK is missing or the port is taken
+    (message: one line)."""

@@ -13,7 +13,8 @@ parallel on Dask workers (cluster.py: ``jobs`` > 1 on a local cluster, or a runn
 ``scheduler``) gives bit-for-bit the same result as mapping them one after another.
 Otherwise the sum is not the map of all the scans, and the bags are mapped in order into
 one mapper.
-maps.mcap is written by map_timeline.MapTimeline.
+maps.mcap is written by map_timeline.MapTimeline; with a live view (foxglove_view) the
+scans, laser poses and maps are also served as they are mapped, and nothing else changes.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +45,9 @@ from .reader import BagReader
 from .timeline import MapTimeline
 from .typestore import NS, grid_values
 from .writer import mcap_file
+
+if TYPE_CHECKING:
+    from .foxglove_view import ReplayView
 
 
 class TrackedMapper(OnlineMapper):
@@ -146,9 +150,10 @@ def map_bag(
     timeline: MapTimeline | None = None,
     source: BagMaps | None = None,
     progress: Callable[[PipelineStats], None] | None = None,
+    view: ReplayView | None = None,
 ) -> BagRun:
     """Feed one bag's messages, in log-time order, through ``pipeline`` (whose mapper is a
-    TrackedMapper) with the bag's clock; ``source`` is what ``timeline`` records."""
+    TrackedMapper) with the bag's clock; ``source`` is what ``timeline`` and ``view`` show."""
     mapper = pipeline.mapper
     assert isinstance(mapper, TrackedMapper)
     run = BagRun(plan, pipeline.stats, mapper)
@@ -178,13 +183,19 @@ def map_bag(
                 run.first_ns = log_ns
                 if timeline is not None:
                     timeline.start_bag(log_ns)
+                if view is not None:
+                    view.start_bag(log_ns)
                 if plan.timeless:
                     pipeline.add_transform_samples(list(plan.timeless), now, static=True)
             run.last_ns = log_ns
             transforms_until(log_ns)
             if timeline is not None and source is not None:
                 timeline.advance(log_ns, source)
+            if view is not None and source is not None:
+                view.advance(log_ns, source)
             if message.topic in scans:
+                if view is not None:
+                    view.scan(message.topic, message.message)
                 pipeline.add_scan_msg(message.message, now)
                 if progress is not None:
                     progress(pipeline.stats)
@@ -241,6 +252,7 @@ def map_bags(
     timeline_period: float | None = None,
     holdout_every: int = 0,
     scheduler: str | None = None,
+    view: ReplayView | None = None,
 ) -> MappingResult:
     """Map every bag into one map (see the module docstring for how bags combine) and,
     with ``timeline_path``, write maps.mcap there (the final maps, and the published ones
@@ -249,14 +261,15 @@ def map_bags(
     bag out of the map (MappingResult.held_out). ``jobs`` > 1 maps the bags on a local
     Dask cluster of that many worker processes, ``scheduler`` (an address such as
     tcp://10.0.0.5:8786) on a running Dask cluster; raises cluster.ClusterError when
-    the cluster cannot be reached or a worker fails."""
+    the cluster cannot be reached or a worker fails. ``view`` serves the mapping live
+    (the final maps only when mapped in parallel)."""
     config = mapper_config(values)
     with ExitStack() as stack:
         timeline = None
         if timeline_path is not None:
             writer = stack.enter_context(mcap_file(timeline_path))
             timeline = MapTimeline(writer, timeline_period, plans[0].fixed_frame)
-        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every, scheduler)
+        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every, scheduler, view)
         closing = time.perf_counter()
     if timeline is not None:
         result.timeline_seconds = timeline.seconds + time.perf_counter() - closing
@@ -272,6 +285,7 @@ def _map_bags(
     progress: Callable[[int], None] | None,
     holdout_every: int,
     scheduler: str | None = None,
+    view: ReplayView | None = None,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
     started = time.perf_counter()
@@ -301,20 +315,26 @@ def _map_bags(
                 notes.append("mapped in parallel: maps.mcap holds the final maps only")
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
             timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
+        if view is not None:
+            view.start_bag(max(run.last_ns or 0 for run in runs))
+            view.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
     else:
         shared = None if config.additive else TrackedMapper(config, track, holdout_every)
         combined = None
         for index, plan in enumerate(plans):
             mapper = shared or TrackedMapper(config, track, holdout_every)
             pipeline = bag_pipeline(plan, mapper, values)
+            pipeline.on_integrated = view.laser_pose if view is not None else None
             source = BagMaps(index, mapper, pipeline.stats, None if shared else combined, _newest(runs))
             done = sum(run.stats.scans_received for run in runs)
             on_scan = (
                 None if progress is None else (lambda stats, done=done: progress(done + stats.scans_received))
             )
-            runs.append(map_bag(plan, pipeline, timeline, source, on_scan))
+            runs.append(map_bag(plan, pipeline, timeline, source, on_scan, view))
             if timeline is not None and index == len(plans) - 1:
                 timeline.finish(source)
+            if view is not None and index == len(plans) - 1:
+                view.finish(source)
             if combined is None:
                 combined = mapper
             elif shared is None:

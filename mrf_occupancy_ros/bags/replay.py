@@ -3,13 +3,16 @@
     mrf_replay [BAG ...] [--params FILE] [--out DIR] [--scan-topic T ...] [--pose-topic T]
                [--fixed-frame F] [--base-frame F] [--timeline [PERIOD]]
                [--jobs N | --scheduler ADDRESS] [--live [--rate R] [--namespace NS]]
+               [--foxglove [PORT]]
 
 BAG is a rosbag2 directory, an .mcap or .db3 file, a ROS 1 .bag file or a folder of them.
 What to map is detected (bag_plan) unless given, and said in one line per bag. With no
 BAG, the bundled corridor bag (the paper's experiment) is replayed with its parameters.
 Offline (the default), scans and poses go through pipeline.ScanPipeline with bag time as
 the clock; with ``--live`` the installed ``mrf_mapper`` node maps them over DDS instead
-(bags.live). ``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
+(bags.live). ``--foxglove [PORT]`` serves a Foxglove live view while the bag plays, at
+``--rate`` times its speed (foxglove_view; with ``--live`` the node serves it).
+``--jobs N`` maps the bags on a local Dask cluster of N worker processes,
 ``--scheduler ADDRESS`` on a running Dask cluster (cluster.py); the merged map is the
 serial one bit for bit. Outputs go to DIR (default ./mrf_output): see replay_outputs.
 Errors are one line on stderr and exit code 2.
@@ -28,6 +31,7 @@ from ..core import engine
 from ..errors import BagError, MapCapacityError, ParamsError, ReplayError
 from ..files.params import Value, defaults, load_params_file, mapper_config
 from ..ingest.diagnosis import diagnose
+from ..view import DEFAULT_PORT
 from .mapping import BagRun, MappingResult, map_bags
 from .outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
 from .plan import PlanOptions, plan_bag
@@ -135,7 +139,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "this package and must open the bags at the paths given",
     )  # fmt: skip
     parser.add_argument("--live", action="store_true", help="map through the installed mrf_mapper node")
-    parser.add_argument("--rate", type=float, default=1.0, help="--live playback speed factor (1.0)")
+    parser.add_argument(
+        "--foxglove", nargs="?", type=int, const=DEFAULT_PORT, metavar="PORT",
+        help=f"serve a Foxglove live view on ws://<host>:PORT ({DEFAULT_PORT}) while replaying, "
+        "at --rate times the bag's speed",
+    )  # fmt: skip
+    parser.add_argument(
+        "--rate", type=float, default=1.0, help="--live / --foxglove playback speed factor (1.0)"
+    )
     parser.add_argument(
         "--namespace", default="", metavar="NS", help="--live: the node's namespace (a robot's)"
     )
@@ -153,6 +164,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("--namespace goes with --live")
     if args.namespace and not args.namespace.startswith("/"):
         args.namespace = "/" + args.namespace
+    if args.foxglove is not None and not 0 < args.foxglove < 65536:
+        parser.error("--foxglove PORT must be 1..65535")
     if args.timeline is not None and args.timeline < 0.0:
         parser.error("--timeline PERIOD must be > 0")
     return args
@@ -296,6 +309,8 @@ def run(args: argparse.Namespace) -> int:
     if args.live:
         from .live import live_replay  # it imports rclpy, needed only here
 
+        if args.foxglove is not None:  # the node serves the view
+            values["foxglove_port"] = args.foxglove
         summary, maps, truth, views = live_replay(plans, values, args, out)
         writing = summary["writing_seconds"]
     else:
@@ -303,7 +318,19 @@ def run(args: argparse.Namespace) -> int:
         progress = Progress(sum(p.scan_count for p in plans), sys.stderr, show)
         period = timeline_period(args, values)
         timeline = out / "maps.mcap"
-        result = map_bags(plans, values, args.jobs, timeline, progress, period, scheduler=args.scheduler)
+        view = None
+        if args.foxglove is not None:
+            from .foxglove_view import open_view  # loads the Foxglove SDK: only here
+
+            view = open_view(args.foxglove, plans, float(values["publish_period"]), args.rate)
+            print(f"mrf_replay: Foxglove view on ws://<this host>:{args.foxglove}", file=sys.stderr)
+        try:
+            result = map_bags(
+                plans, values, args.jobs, timeline, progress, period, scheduler=args.scheduler, view=view
+            )
+        finally:
+            if view is not None:
+                view.close()
         progress.close()
         for note in result.notes:
             print(f"mrf_replay: note: {note}", file=sys.stderr)

@@ -14,11 +14,28 @@ from __future__ import annotations
 import time
 from typing import Protocol
 
+import numpy as np
+
 from ..core.mapper import OnlineMapper
 from ..ingest.publication import PublishRule
-from .writer import BagWriter
 
 MAP_TOPICS = ("/map", "/map_raw")
+
+
+class GridWriter(Protocol):
+    """Where the maps go: a writer.BagWriter, or the live view (foxglove_view)."""
+
+    def write_grid(
+        self,
+        topic: str,
+        stamp_ns: int,
+        frame_id: str,
+        values: np.ndarray,
+        resolution: float,
+        origin: tuple[float, float],
+        *,
+        log_time_ns: int,
+    ) -> None: ...
 
 
 class MapSource(Protocol):
@@ -37,7 +54,7 @@ class MapTimeline:
     """``/map`` and ``/map_raw`` OccupancyGrids into ``writer``, on a publish clock of
     ``period`` seconds of bag time (None: the final pair only)."""
 
-    def __init__(self, writer: BagWriter, period: float | None, frame: str):
+    def __init__(self, writer: GridWriter, period: float | None, frame: str):
         self.writer = writer
         self.period_ns = None if period is None else max(1, round(period * 1e9))
         self.frame = frame

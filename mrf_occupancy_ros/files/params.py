@@ -174,6 +174,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         True,
         choices=OnBadState.values(),
     ),
+    # Live view.
+    ParamSpec(
+        "foxglove_port", 0, "WebSocket port of the Foxglove live view (README), 0 = off.", True, 0, 65535
+    ),
 )
 
 SPECS = {spec.name: spec for spec in PARAMETERS}

@@ -33,7 +33,7 @@ from .messages import (
     scan_from_msg,
     transform_from_msg,
 )
-from .pose_sync import Matched, PoseSource, ScanSynchronizer, TopicPoses, Unmatched
+from .pose_sync import Matched, Placement, PoseSource, ScanSynchronizer, TopicPoses, Unmatched
 
 TIMING_WINDOW = 1000
 """Integration times kept for the percentiles (most recent scans)."""
@@ -74,6 +74,7 @@ class StampedScan:
     scan: LaserScan
     stamp_ns: int
     received: float  # time.perf_counter() when the message arrived, seconds
+    frame: str = ""  # the scan's frame id
 
 
 class ScanPipeline:
@@ -92,6 +93,8 @@ class ScanPipeline:
         self.paused = False
         self.on_internal_error: Callable[[str], None] | None = None
         """Called with the traceback text of an unexpected exception while integrating."""
+        self.on_integrated: Callable[[StampedScan, Placement], None] | None = None
+        """Called with each scan integrated and where it was taken (the live view)."""
 
     @property
     def source(self) -> PoseSource:
@@ -168,8 +171,9 @@ class ScanPipeline:
         except Rejected as rejected:
             self.stats.scans_rejected[rejected.reason] += 1
             return
-        item = StampedScan(scan, stamp_ns, received)
-        self._integrate(self.sync.add_scan(stamp, item, now, frame_id(msg)))
+        frame = frame_id(msg)
+        item = StampedScan(scan, stamp_ns, received, frame)
+        self._integrate(self.sync.add_scan(stamp, item, now, frame))
 
     def poll(self, now: float) -> None:
         """Resolve scans whose wait for a pose has ended."""
@@ -210,3 +214,15 @@ class ScanPipeline:
             self.stats.scans_integrated += 1
             newest, stamp = self.stats.newest_integrated_stamp_ns, result.item.stamp_ns
             self.stats.newest_integrated_stamp_ns = stamp if newest is None else max(newest, stamp)
+            if self.on_integrated is not None:
+                self._report(self.on_integrated, result.item, placement)
+
+    def _report(
+        self, callback: Callable[[StampedScan, Placement], None], item: StampedScan, placement: Placement
+    ) -> None:
+        """on_integrated; its exception is an internal error that stops no other scan."""
+        try:
+            callback(item, placement)
+        except Exception:
+            if self.on_internal_error is not None:
+                self.on_internal_error(traceback.format_exc())

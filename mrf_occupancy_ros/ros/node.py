@@ -15,7 +15,8 @@ Subscribes ``scan`` (sensor-data QoS: best effort, so any publisher matches; dep
 every ``publish_period`` seconds when the map changed, and ``/diagnostics``. Services
 ``~/save_map``, ``~/reset``, ``~/pause``. With ``state_path`` set, the map continues from
 the state file at start and is saved to it on ``~/save_map``, every ``autosave_period``
-seconds and at shutdown (node_state).
+seconds and at shutdown (node_state). With ``foxglove_port`` set, a Foxglove live view
+serves the maps, scans, laser pose and diagnostics too (foxglove_view).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import traceback
 from collections import Counter
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -83,6 +84,8 @@ BEHIND_AFTER = POLL_PERIOD
 its inputs (backlog.InputBacklog): waiting scans keep waiting until it has caught up."""
 RAW_MAP_STEM, FILTERED_MAP_STEM = "map_raw", "map"
 """~/save_map writes <stem>.pgm + <stem>.yaml of both maps into map_save_dir."""
+if TYPE_CHECKING:
+    from .foxglove_view import NodeView
 Result = TypeVar("Result")
 ServiceResponse = TypeVar("ServiceResponse", Trigger.Response, SetBool.Response)
 
@@ -134,6 +137,12 @@ class MrfMapperNode(Node):
         self._map_raw_pub = self.create_publisher(OccupancyGrid, "map_raw", MAP_QOS)
         self._metadata_pub = self.create_publisher(MapMetaData, "map_metadata", MAP_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
+        self._view: NodeView | None = None  # the Foxglove live view, with foxglove_port only
+        if settings["foxglove_port"]:
+            from .foxglove_view import start_view  # loads the Foxglove SDK: only when asked for
+
+            self._view = start_view(self, int(settings["foxglove_port"]), str(settings["map_frame"]))
+            self.pipeline.on_integrated = self._view.laser_pose if self._view else None
         self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
         if settings["pose_source"] == PoseSourceMode.TF:
             self.create_subscription(
@@ -179,6 +188,8 @@ class MrfMapperNode(Node):
 
     # -- input ----------------------------------------------------------------------
     def _on_scan(self, msg: LaserScan) -> None:
+        if self._view:
+            self._view.scan(msg)
         self._consume(
             self.pipeline.stats.scans_rejected, lambda: self.pipeline.add_scan_msg(msg, self._now())
         )
@@ -244,10 +255,14 @@ class MrfMapperNode(Node):
         stamp = time_msg(stamp_ns)
         header = Header(stamp=stamp, frame_id=str(self._settings["map_frame"]))
         info = map_metadata(mapper.resolution, mapper.origin, mapper.shape, stamp)
-        self._map_pub.publish(occupancy_grid(header, info, mapper.filtered_values))
-        self._map_raw_pub.publish(occupancy_grid(header, info, mapper.raw_values))
+        filtered = occupancy_grid(header, info, mapper.filtered_values)
+        raw = occupancy_grid(header, info, mapper.raw_values)
+        self._map_pub.publish(filtered)
+        self._map_raw_pub.publish(raw)
         self._metadata_pub.publish(info)
         self._publish_rule.published(mapper.revision)
+        if self._view:
+            self._view.maps(filtered, raw)
 
     def _mark_change(self) -> None:
         """Remember that the maps changed without a scan (a parameter change, a reset)."""
@@ -286,7 +301,10 @@ class MrfMapperNode(Node):
             self.get_logger().warning(diagnosis, throttle_duration_sec=WARN_THROTTLE)
         status_name, node_name = f"{self.get_name()}: mapping", self.get_fully_qualified_name()
         stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(diagnostic_array(stamp, status_name, node_name, level, message, values))
+        diagnostics = diagnostic_array(stamp, status_name, node_name, level, message, values)
+        self._diagnostics_pub.publish(diagnostics)
+        if self._view:
+            self._view.diagnostics(diagnostics)
 
     # -- services -------------------------------------------------------------------
     def _on_save_map(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -415,6 +433,8 @@ class MrfMapperNode(Node):
             self._guarded("shutdown", lambda: self.state.save_if_changed(self.mapper))
         if self._settings["save_on_shutdown"]:
             self._guarded("shutdown", self.write_map_files)
+        if self._view:
+            self._view.close()
 
     def _now(self) -> float:
         """The node clock in seconds (sim time with use_sim_time)."""

@@ -65,6 +65,7 @@ CUSTOM = {
     "state_path": "somewhere/else/state.mrf",  # not there: the node starts an empty map, writes nothing
     "autosave_period": 3600.0,
     "on_bad_state": "start_fresh",
+    "foxglove_port": 18765,  # served if free, else one error line: the node starts either way
 }
 """A value other than the default for every parameter."""
 
@@ -297,6 +298,7 @@ BAD_VALUES = [
     ("output_mode", "raw", "output_mode must be one of"),
     ("resolution", 0.2, "resolution is read-only: set it at start"),
     ("map_frame", "", "map_frame is read-only: set it at start"),
+    ("foxglove_port", 8765, "foxglove_port is read-only: set it at start"),
     ("sigma2", 1, "type"),  # an integer for a double
     ("change_scans", 101, "range"),
 ]

@@ -19,8 +19,9 @@ ALLOWED = {
     "ingest": BASE | {"core"},
     "evaluation": BASE | {"core"},
     "files": BASE | {"core", "ingest"},
-    "ros": BASE | {"core", "ingest", "files"},
-    "bags": BASE | {"core", "ingest", "files", "evaluation"},
+    "view": BASE | {"core"},
+    "ros": BASE | {"core", "ingest", "files", "view"},
+    "bags": BASE | {"core", "ingest", "files", "evaluation", "view"},
     "datasets": BASE | {"core", "bags"},
     "sim": BASE | {"core", "evaluation", "bags"},
     "bench": BASE | {"core", "ingest", "files", "evaluation", "ros", "bags", "datasets", "sim"},
@@ -92,7 +93,22 @@ def test_the_node_loads_no_simulator_benchmark_study_figure_or_bag_module():
     for unwanted in ("sim", "bench", "evaluation", "datasets", "bags"):
         assert not {m for m in ours if layer(m) == unwanted}, unwanted
     assert "mrf_occupancy_ros.files.figures" not in ours
-    assert not {m for m in loaded if m.split(".")[0] in ("tools", "numba", "scipy", "rosbags", "dask")}
+    assert not {
+        m for m in loaded if m.split(".")[0] in ("tools", "numba", "scipy", "rosbags", "dask", "foxglove")
+    }
+    assert not {m for m in ours if layer(m) == "view"} and "mrf_occupancy_ros.ros.foxglove_view" not in ours
+
+
+def test_the_replay_loads_neither_rclpy_nor_the_foxglove_sdk_without_its_options():
+    loaded = loaded_modules("mrf_occupancy_ros.bags.replay")
+    assert not {m for m in loaded if m.split(".")[0] in ("rclpy", "foxglove", "dask")}
+    assert not {m for m in loaded if m.startswith("mrf_occupancy_ros.") and layer(m) == "ros"}
+    assert not {"mrf_occupancy_ros.view.server", "mrf_occupancy_ros.bags.foxglove_view"} & loaded
+
+
+def test_the_view_layer_loads_no_ros_and_the_sdk_only_when_a_view_starts():
+    loaded = loaded_modules("mrf_occupancy_ros.view.server")
+    assert not {m for m in loaded if m.split(".")[0] in ("rclpy", "foxglove")}
 
 
 def test_the_core_ingest_and_files_layers_load_no_ros():

@@ -274,3 +274,25 @@ def test_validate_pose():
         with pytest.raises(PoseRejected) as rejected:
             validate_pose(bad)
         assert rejected.value.reason == Reason.BAD_POSE
+
+
+def test_on_integrated_reports_each_integrated_scan_and_a_failing_hook_stops_none():
+    pipeline = make_pipeline(offset=Pose2D(0.5, 0.0, 0.0))
+    reported, errors = [], []
+
+    def hook(item, placement):
+        reported.append((item.stamp_ns, item.frame, placement.pose))
+        if len(reported) == 1:
+            raise RuntimeError("a broken view")
+
+    pipeline.on_integrated, pipeline.on_internal_error = hook, errors.append
+    for k in range(5):
+        pipeline.add_pose_msg(pose_msg(10.0 + 0.1 * k, 0.1 * k, 0.0, 0.0), now=10.0 + 0.1 * k)
+    for stamp in (10.05, 10.15, 10.25):
+        pipeline.add_scan_msg(scan_msg(stamp), now=10.5)
+    pipeline.add_scan_msg(scan_msg(0.0), now=10.5)  # rejected: not reported
+    assert pipeline.stats.scans_integrated == 3 and len(reported) == 3
+    assert [stamp for stamp, _, _ in reported] == [10_050_000_000, 10_150_000_000, 10_250_000_000]
+    assert {frame for _, frame, _ in reported} == {scan_msg(10.05).header.frame_id}
+    assert reported[0][2].x == pytest.approx(0.05 + 0.5)  # the laser's pose: base (interpolated) + mount
+    assert len(errors) == 1 and "a broken view" in errors[0]
