@@ -5,12 +5,15 @@ and ``/map`` and ``/map_raw`` (latched) as the node would publish them: every
 ``publish_period`` seconds of bag time when they changed, by the node's rule (a
 timeline.MapTimeline of its own), the final pair last. The playback is paced to the bags'
 timing divided by ``rate``, so that the map can be watched as it grows; what is mapped and
-written is the same as without the view. Log times are bag time (ns).
+written is the same as without the view. Log times are bag time (ns); ``seconds`` is the
+time spent serving and waiting, which the replay does not count as mapping time.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -39,6 +42,7 @@ class ReplayView:
         self._maps = MapTimeline(self, period, frame)
         self._anchor = (time.monotonic(), 0)  # (monotonic s, bag ns) the pace is counted from
         self._log_ns = 0  # bag time of the message being mapped
+        self.seconds = 0.0
 
     def start_bag(self, first_ns: int) -> None:
         """A bag whose first message is at ``first_ns`` starts playing now."""
@@ -48,27 +52,30 @@ class ReplayView:
     def advance(self, log_ns: int, source: MapSource) -> None:
         """Wait until the message logged at ``log_ns`` is due, then publish the maps if a
         publish period has passed."""
-        started, first_ns = self._anchor
-        delay = started + (log_ns - first_ns) * 1e-9 / self.rate - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        self._log_ns = log_ns
-        self._maps.advance(log_ns, source)
+        with self._counted():
+            started, first_ns = self._anchor
+            delay = started + (log_ns - first_ns) * 1e-9 / self.rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self._log_ns = log_ns
+            self._maps.advance(log_ns, source)
 
     def scan(self, topic: str, message: Any) -> None:
         """A scan message (rosbags) as read, if a client listens."""
         if self.view.wanted(topic):
-            payload = bytes(TYPESTORE.serialize_cdr(message, LASER_SCAN))
-            self.view.log(topic, payload, self._log_ns)
+            with self._counted():
+                self.view.log(topic, bytes(TYPESTORE.serialize_cdr(message, LASER_SCAN)), self._log_ns)
 
     def laser_pose(self, item: StampedScan, placement: Placement) -> None:
         """Where an integrated scan was taken (ScanPipeline.on_integrated)."""
         pose, mirrored = placement.pose, placement.mirrored
-        self.view.log_laser_pose(item.stamp_ns, self.frame, item.frame, pose, mirrored, self._log_ns)
+        with self._counted():
+            self.view.log_laser_pose(item.stamp_ns, self.frame, item.frame, pose, mirrored, self._log_ns)
 
     def finish(self, source: MapSource) -> None:
         """The final maps, after the last message."""
-        self._maps.finish(source)
+        with self._counted():
+            self._maps.finish(source)
 
     def write_grid(
         self,
@@ -86,6 +93,15 @@ class ReplayView:
 
     def close(self) -> None:
         self.view.close()
+
+    @contextmanager
+    def _counted(self) -> Iterator[None]:
+        """Time spent in the block goes to ``seconds``."""
+        entered = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds += time.perf_counter() - entered
 
 
 def open_view(port: int, plans: list[BagPlan], period: float, rate: float) -> ReplayView:

@@ -174,7 +174,7 @@ def map_bag(
             pending += 1
 
     started = time.perf_counter()
-    written = timeline.seconds if timeline is not None else 0.0
+    written = _outside_mapping(timeline, view)
     with BagReader(plan.path) as reader:
         for message in reader.messages(topics):
             log_ns = message.log_time_ns
@@ -210,7 +210,7 @@ def map_bag(
                 run.truth_frame = frame_id(message.message)
     transforms_until(transforms[-1][0] if transforms else 0)
     pipeline.flush()
-    written = (timeline.seconds if timeline is not None else 0.0) - written
+    written = _outside_mapping(timeline, view) - written
     run.seconds = time.perf_counter() - started - written
     return run
 
@@ -355,8 +355,13 @@ def _map_bags(
         frames = f"the ground truth is in {truth_run.truth_frame}, the maps in {truth_run.plan.fixed_frame}"
         notes.append(f"no metrics: {frames}")
         truth = None
-    seconds = time.perf_counter() - started - (timeline.seconds if timeline is not None else 0.0)
+    seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
     return MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
+
+
+def _outside_mapping(timeline: MapTimeline | None, view: ReplayView | None) -> float:
+    """Seconds spent so far writing the timeline and serving (and pacing) the view."""
+    return (timeline.seconds if timeline is not None else 0.0) + (view.seconds if view is not None else 0.0)
 
 
 def _newest(runs: list[BagRun]) -> int | None:

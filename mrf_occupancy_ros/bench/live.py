@@ -7,7 +7,10 @@ so every scan finds its pose at once. Counts and per-scan integration times come
 node's /diagnostics: latency = from the scan's receipt by the node to the end of its
 integration, integration time = OnlineMapper.insert_scan alone (p50 / p99 over the node's
 recent-scan window). CPU is the node's user + system time from
-/proc over the publishing window, in percent of one core.
+/proc over the publishing window, in percent of one core. ``live_and_viewed`` measures the
+cost of the Foxglove live view: the same run again with ``foxglove_port`` set and a
+WebSocket client (viewer.ViewerClient) subscribed to every channel, as ratios to the run
+without.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from typing import IO
+from typing import IO, Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
@@ -34,6 +37,7 @@ from ..errors import LiveError
 from ..ros.qos import DIAGNOSTICS_DEPTH, RELIABLE_QOS
 from ..ros.ros_messages import time_msg
 from ..ros.session import RosSession
+from .viewer import ViewerClient, free_port
 
 DOMAIN_ID = 95
 RATE = 40.0
@@ -42,6 +46,15 @@ START_TIMEOUT = 60.0
 """Seconds the node may take to start and match the publishers."""
 DRAIN_TIMEOUT = 10.0
 """Seconds the node may take, after the last scan, to report every scan."""
+RATIO_KEYS = (
+    "latency_ms_p50",
+    "latency_ms_p99",
+    "integration_ms_p50",
+    "integration_ms_p99",
+    "integrated_per_s",
+    "node_cpu_percent_of_one_core",
+)
+"""What live_and_viewed compares, with the viewer over without."""
 
 
 def live_environment() -> dict[str, str]:
@@ -78,12 +91,26 @@ def _pose_message(pose: Pose2D) -> PoseStamped:
     )
 
 
-def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str, float | int | str]:
-    """Feed the node ``seconds`` of scans at RATE Hz (cycling through ``scans``)."""
+def live_and_viewed(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str, Any]:
+    """``live`` without a viewer, then with one (``viewer``: its results and ``ratios``,
+    with over without, of RATIO_KEYS)."""
+    plain = live(scans, seconds)
+    viewed = live(scans, seconds, viewer=True)
+    ratios = {key: round(float(viewed[key]) / float(plain[key]), 3) for key in RATIO_KEYS if plain[key]}
+    return {**plain, "viewer": {**viewed, "ratios": ratios}}
+
+
+def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float, viewer: bool = False) -> dict[str, Any]:
+    """Feed the node ``seconds`` of scans at RATE Hz (cycling through ``scans``); with
+    ``viewer``, while a WebSocket client takes every channel of its Foxglove view."""
     os.environ.update(live_environment())  # before rclpy.init: this process talks on DOMAIN_ID too
+    port = free_port() if viewer else 0
     with tempfile.TemporaryFile(mode="w+") as log:
         node_process = subprocess.Popen(
-            [sys.executable, "-m", "mrf_occupancy_ros.ros.main", "--ros-args", "-p", "publish_period:=1.0"],
+            [
+                *(sys.executable, "-m", "mrf_occupancy_ros.ros.main", "--ros-args"),
+                *("-p", "publish_period:=1.0", "-p", f"foxglove_port:={port}"),
+            ],
             env=live_environment(),
             stdout=log,
             stderr=subprocess.STDOUT,
@@ -91,7 +118,7 @@ def live(scans: Sequence[tuple[LaserScan, Pose2D]], seconds: float) -> dict[str,
         )
         session = RosSession()
         try:
-            return _publish(node_process, log, session, scans, seconds)
+            return _publish(node_process, log, session, scans, seconds, port)
         finally:
             session.close()
             node_process.send_signal(signal.SIGINT)
@@ -108,7 +135,9 @@ def _publish(
     session: RosSession,
     scans: Sequence[tuple[LaserScan, Pose2D]],
     seconds: float,
-) -> dict[str, float | int | str]:
+    viewer_port: int,
+) -> dict[str, Any]:
+    """Publish once the node is up (and, with ``viewer_port``, a client takes its view)."""
     node = session.create_node("mrf_bench_live")
     newest: dict[str, str] = {}
 
@@ -126,6 +155,11 @@ def _publish(
         if node_process.poll() is not None or time.monotonic() > deadline:
             log.seek(0)
             raise LiveError(f"the node did not start: {log.read().strip()[-300:] or 'timed out'}")
+        session.spin_once(0.1)
+    client = ViewerClient(viewer_port, START_TIMEOUT) if viewer_port else None
+    while client is not None and not client.messages["/diagnostics"]:  # subscribed, and served
+        if node_process.poll() is not None or time.monotonic() > deadline:
+            raise LiveError("the node's Foxglove view sent nothing")
         session.spin_once(0.1)
     messages = [(_scan_message(scan), _pose_message(pose)) for scan, pose in scans]
     count = round(seconds * RATE)
@@ -145,6 +179,7 @@ def _publish(
     while time.monotonic() < deadline and (newest == before or _count(newest, "scans_integrated") < count):
         session.spin_once(0.1)
     received, integrated = _count(newest, "scans_received"), _count(newest, "scans_integrated")
+    viewed = {"viewer_received": client.close()} if client is not None else {}
     return {
         "scans_published": count,
         "publishing_s": round(elapsed, 3),
@@ -156,8 +191,10 @@ def _publish(
         "latency_ms_p99": float(newest.get("latency_p99_ms", "nan")),
         "integration_ms_p50": float(newest.get("integration_time_p50_ms", "nan")),
         "integration_ms_p99": float(newest.get("integration_time_p99_ms", "nan")),
+        "integrated_per_s": round(integrated / elapsed, 2),
         "node_cpu_percent_of_one_core": round(100.0 * cpu / elapsed, 1),
         "map_cells": _count(newest, "map_cells"),
+        **viewed,
     }
 
 

@@ -9,7 +9,8 @@ same scans, as ratios (when the reference and octomap-python are there); 1. scan
 core's per-scan update with and without the filter, Hokuyo-class scans in a simulated
 building, no-return clearing off and on; 2. per-scan time in a 40 m and a 400 m map;
 3. building both OccupancyGrid messages of a 4000 x 4000 map; 4. the node fed 40 Hz scans
-over DDS (``--live-seconds 0`` skips it); 5. bytes per map cell; 6. replays of the CARMEN
+over DDS, then again with a client on its Foxglove view (as ratios; ``--live-seconds 0``
+skips both); 5. bytes per map cell; 6. replays of the CARMEN
 logs in ``--datasets`` (when present); 7. with ``--scale-out BAGS`` (`make bench`: 8),
 mrf_replay's mapping of BAGS office bags in-process and on Dask clusters of 1 and 2 worker
 processes, and the speed-up (bench_cluster); 8. with ``--changes 600,6000`` (`make bench`), a
@@ -40,7 +41,7 @@ from ..core import compiled
 from ..core.modes import Engine
 from ..errors import LiveError
 from . import changes, cluster, core, native
-from .live import live
+from .live import RATIO_KEYS, live_and_viewed
 from .plot import write_plot
 from .plot_changes import write_changes_plot
 from .scans import RESOLUTION, hokuyo_scans
@@ -114,9 +115,9 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     log("6. real logs ...")
     results["real_data"] = core.real_logs(args.datasets, engine, log)
     if args.live_seconds > 0:
-        log(f"4. the node fed 40 Hz scans for {args.live_seconds:g} s ...")
+        log(f"4. the node fed 40 Hz scans for {args.live_seconds:g} s, then with a Foxglove viewer ...")
         try:
-            results["live"] = live(workload.scans, args.live_seconds)
+            results["live"] = live_and_viewed(workload.scans, args.live_seconds)
         except LiveError as error:
             results["live"] = {"error": str(error)}
     if args.scale_out:
@@ -228,6 +229,15 @@ def table(results: dict[str, Any]) -> str:
             ),
             ("4. live: node CPU, % of one core", f"{live_result['node_cpu_percent_of_one_core']:.0f}", ""),
         ]
+        ratios = live_result["viewer"]["ratios"]
+        rows.append(
+            (
+                "4. live, a Foxglove client on every channel / none: latency p50, p99; integration "
+                "p50; scans/s; CPU",
+                ", ".join(f"{ratios.get(key, float('nan')):.2f}" for key in RATIO_KEYS),
+                "",
+            )
+        )
     elif live_result:
         rows.append(("4. live", live_result["error"], ""))
     rows.append(("5. bytes per map cell", f"{size['bytes_per_cell']:.2f}", "<= 12"))

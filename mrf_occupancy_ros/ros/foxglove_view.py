@@ -51,7 +51,7 @@ class NodeView:
         self._safely(send)
 
     def scan(self, msg: LaserScan) -> None:
-        """A scan as received (before any check), if a client listens."""
+        """A scan as received (integrated or not), if a client listens."""
         if self.view.wanted(self.scan_topic):
             self._safely(lambda: self.view.log(self.scan_topic, serialize_message(msg), self._now()))
 

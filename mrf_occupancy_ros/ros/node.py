@@ -188,11 +188,11 @@ class MrfMapperNode(Node):
 
     # -- input ----------------------------------------------------------------------
     def _on_scan(self, msg: LaserScan) -> None:
-        if self._view:
-            self._view.scan(msg)
         self._consume(
             self.pipeline.stats.scans_rejected, lambda: self.pipeline.add_scan_msg(msg, self._now())
         )
+        if self._view:  # after the mapping: the view adds nothing to the scan's latency
+            self._view.scan(msg)
 
     def _on_pose(
         self, msg: PoseStamped | PoseWithCovarianceStamped | Odometry, info: Mapping[str, object]
