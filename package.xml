@@ -33,6 +33,8 @@
   <!-- mrf_replay, mrf_bench and the figures (the node never imports them) -->
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- mrf_bench's Foxglove client (item 4's viewer), and the tests' -->
+  <exec_depend>python3-websockets</exec_depend>
   <!-- The live view in Foxglove (the foxglove_port parameter, mrf_replay's foxglove option) is optional and has
        no rosdep key: pip install foxglove-sdk, or mrf_occupancy_ros[foxglove]. -->
   <!-- mrf_replay's jobs and scheduler options map bags on Dask distributed (cluster.py);
@@ -41,7 +43,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-pil</test_depend>
   <!-- The tests also read .mcap files with the mcap library (and its zstandard); neither
        has a rosdep key in ros/rosdistro: pip install mcap. mrf_bench compares with OctoMap
        through octomap-python when it is installed (no rosdep key either; make bench installs it). -->

@@ -33,7 +33,8 @@ setup(
         *("dask", "distributed"),  # mrf_replay --jobs / --scheduler (cluster.py)
         *("matplotlib", "tqdm"),  # the tools' figures and progress bars (never the node's)
     ],
-    extras_require={"foxglove": ["foxglove-sdk"]},  # live view: foxglove_port, mrf_replay --foxglove
+    # the live view (foxglove_port, mrf_replay --foxglove) and mrf_bench's client of it
+    extras_require={"foxglove": ["foxglove-sdk", "websockets"]},
     zip_safe=True,
     maintainer="mrf_occupancy_ros maintainers",
     maintainer_email="maintainers@mrf-occupancy-ros.invalid",

@@ -43,11 +43,14 @@ ROSDEP_KEYS = {
     "launch": "launch",
     "launch_ros": "launch_ros",
     "llvmlite": "python3-numba",  # numba's compiler; no key of its own
+    "matplotlib": "python3-matplotlib",  # the tools' figures
     "mcap": None,  # no rosdep key in ros/rosdistro: named in a package.xml comment instead
+    "mpl_toolkits": "python3-matplotlib",  # matplotlib's own (the figures' scale bar)
     "nav_msgs": "nav_msgs",
     "numba": "python3-numba",
     "numpy": "python3-numpy",
     "octomap": None,  # octomap-python, the benchmark's peer only: named in a package.xml comment
+    "PIL": "python3-pil",  # the tests read the figures' pixels (Pillow, matplotlib's own)
     "pytest": "python3-pytest",
     "rcl_interfaces": "rcl_interfaces",
     "rclpy": "rclpy",
@@ -58,6 +61,7 @@ ROSDEP_KEYS = {
     "std_srvs": "std_srvs",
     "tf2_msgs": "tf2_msgs",
     "tqdm": "python3-tqdm",  # the tools' progress bars
+    "websockets": "python3-websockets",  # mrf_bench's Foxglove client (item 4) and the tests'
     "yaml": "python3-yaml",
 }
 """The rosdep key (ros/rosdistro: a Jazzy package or rosdep/python.yaml) of each
