@@ -2,7 +2,7 @@
 
     python -m tools.change_figure [DOCS_DIR]
 
-Maps mrf_bench item 8's changing room (bench.changes.room_recording: HISTORY scans of the
+Maps mrf_bench item 8's changing room (bench.change_scenes.room_recording: HISTORY scans of the
 room as it was, then the doorway in the partition closes, the box is taken away and the
 cabinet moves) with config/real_lidar.yaml in three modes (bench.changes.modes:
 accumulation, OctoMap's clamping, change detection with change_scans CHANGE_SCANS), once
@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mrf_occupancy_ros.bags.replay import package_share
-from mrf_occupancy_ros.bench.changes import LAYERS, Recording, WorldWindow, modes, room_recording
+from mrf_occupancy_ros.bench.change_scenes import Recording, room_recording
+from mrf_occupancy_ros.bench.changes import LAYERS, WorldWindow, modes
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.files.figures import map_figure, save
 from mrf_occupancy_ros.files.params import Value, load_params_file, mapper_config

@@ -3,17 +3,17 @@ against change detection, on the same simulated scans."""
 
 import pytest
 
-from mrf_occupancy_ros.bench import changes
+from mrf_occupancy_ros.bench import change_scenes, changes
 from mrf_occupancy_ros.files.params import defaults
 
 
 @pytest.fixture(scope="module")
-def room() -> changes.Recording:
-    return changes.room_recording(30)
+def room() -> change_scenes.Recording:
+    return change_scenes.room_recording(30)
 
 
 def test_history_scans_repeat_and_the_change_comes_after_them(room):
-    assert room.times.size == 30 + changes.SCANS_AFTER
+    assert room.times.size == 30 + change_scenes.SCANS_AFTER
     assert room.world.change_times() == (pytest.approx(room.times[29] + 0.05),)
     assert (room.ranges[:30] > 0).any() and room.poses[0] != room.poses[29]
 
@@ -33,7 +33,7 @@ def test_detection_shows_each_change_within_change_scans(room):
     assert detect["removed box"]["raw"] <= 4 and detect["closed door"]["raw"] <= 4
     assert detect["changed_cells"] > 100 and accumulate["changed_cells"] == 0
     # 30 scans of evidence take accumulation longer than 3 contradicting ones.
-    assert (accumulate["removed box"]["raw"] or changes.SCANS_AFTER + 1) > detect["removed box"]["raw"]
+    assert (accumulate["removed box"]["raw"] or change_scenes.SCANS_AFTER + 1) > detect["removed box"]["raw"]
     people = {"crossed_cells": 10, "raw_occupied_share": 0.005, "filtered_occupied_share": 0.0}
     item = {"adaptation": {"30": detect}, "people": people, "cost_ratio": 1.05}
     rows = changes.table_rows({"histories": [30], "x.yaml": {"accumulate": item}})

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mrf_occupancy_ros.bench.changes import room_recording
+from mrf_occupancy_ros.bench.change_scenes import room_recording
 from mrf_occupancy_ros.files.figures import save
 from mrf_occupancy_ros.files.params import load_params_file
 from support.images import pixel_at, read_png
