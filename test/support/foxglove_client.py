@@ -6,7 +6,6 @@ subscription id, uint64 LE log time, payload) by topic, in order."""
 from __future__ import annotations
 
 import json
-import socket
 import struct
 import threading
 import time
@@ -17,18 +16,12 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
 from mrf_occupancy_ros.bags.typestore import TYPESTORE
+from mrf_occupancy_ros.bench.viewer import MESSAGE_DATA, SUBPROTOCOL, free_port
 
-SUBPROTOCOL = "foxglove.sdk.v1"
-MESSAGE_DATA = 0x01
+__all__ = ["FoxgloveClient", "decode", "free_port"]
+
 HEADER = struct.Struct("<BIQ")
 WAIT = 15.0
-
-
-def free_port() -> int:
-    """A TCP port free now (the OS's choice)."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def decode(channel: dict[str, Any], payload: bytes) -> Any:
