@@ -56,6 +56,7 @@ NEAR_HIT_CELLS = 1
 """A miss within this many cells of one of the scan's hits never counts as a removal
 (changed_sum)."""
 _NO_DELTA = np.empty(0, np.float32)  # the delta of a cell list that only names cells
+_NO_COUNTS = np.empty(0, np.uint8)  # changed_sum's counts when change detection is off
 _NO_ORIGIN = np.empty(0, np.float64)  # compiled.apply_cells' origin of a scan without one
 
 
@@ -147,9 +148,10 @@ def changed_sum(
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """(new L, the change actually made, cells that forgot their past), in float32, for
     the cells of ``cells`` with L ``old``; ``counts`` (uint8, the cells' contradiction
-    counts) is updated in place; ``in_front`` (in_front_of_structure) marks the hits just in
-    front of standing structure (None: none). The one per-cell rule of the numpy engine
-    (compiled.apply_cells does the same per cell).
+    counts; unread without detection) is updated in place; ``in_front``
+    (in_front_of_structure) marks the hits just in front of standing structure (None:
+    none). The one per-cell rule of the numpy engine (compiled.apply_cells does the same
+    per cell).
 
     Change detection (change_scans N > 0): an update contradicts a cell whose L has the
     other sign, unless the pose's or the range's error of a cell explains it: a hit in a
@@ -163,8 +165,9 @@ def changed_sum(
     settled free space keeps a running count (the face of a new obstacle, passed by a beam
     that ends a cell behind it through range noise). The N-th in a row makes the cell
     forget what came before them: L = N * D (all N updates are the same D, l_free or
-    l_occ), however long the history was. Then, with clamping, L is clipped to the rule's
-    bounds."""
+    l_occ), however long the history was; a run counted under a larger N (change_scans
+    lowered at run time or in a state file) ends at its next contradiction the same way.
+    Then, with clamping, L is clipped to the rule's bounds."""
     delta = cells.delta
     forgotten = 0
     if rule.change_scans:
@@ -176,11 +179,11 @@ def changed_sum(
         contradicts = removed | (added if in_front is None else added & ~in_front)
         kept = beside & (old < rule.settled_free)  # a new obstacle's face seen through range noise
         counted = np.where(contradicts, counts + np.uint8(1), np.where(kept, counts, np.uint8(0)))
-        forget = counted >= rule.change_scans
+        forget = contradicts & (counted >= rule.change_scans)  # a count kept from a larger N waits
         forgotten = int(np.count_nonzero(forget))
         counts[...] = np.where(forget, np.uint8(0), counted)
         if forgotten:
-            new = np.where(forget, counted.astype(np.float32) * delta, old + delta)
+            new = np.where(forget, np.float32(rule.change_scans) * delta, old + delta)
             if rule.clamp is not None:
                 new = np.clip(new, rule.clamp[0], rule.clamp[1])
             return new, np.where(forget | (rule.clamp is not None), new - old, delta), forgotten
@@ -298,14 +301,12 @@ def apply_cells_numpy(
     the scan's box grown by the kernel radius."""
     flat = grid_index(cells, grid_box)
     raw, contradictions = _flat(layers["raw"]), _flat(layers["contradictions"])
-    counts = contradictions[flat]
-    in_front = (
-        in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
-        if rule.change_scans
-        else None
-    )
+    detect = bool(rule.change_scans)
+    counts = contradictions[flat] if detect else _NO_COUNTS
+    in_front = in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free) if detect else None
     new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule, in_front)
-    contradictions[flat] = counts
+    if detect:
+        contradictions[flat] = counts
     raw[flat] = new
     _flat(layers["observed"])[flat] = True
     _flat(layers["raw_values"])[flat] = rule.values(new)
@@ -343,18 +344,22 @@ def apply_dense(
     rows, cols = box_slices(grid_box, update.box)
     raw = layers["raw"][rows, cols]
     seen = update.observed
-    counts = layers["contradictions"][rows, cols][seen]
-    cells = ScanCells.of_update(update)
-    in_front = (
-        in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
-        if rule.change_scans
-        else None
-    )
-    new, applied_seen, forgotten = changed_sum(raw[seen], cells, counts, rule, in_front)
-    layers["contradictions"][rows, cols][seen] = counts
-    raw[seen] = new
-    applied = np.zeros_like(update.delta)
-    applied[seen] = applied_seen
+    forgotten = 0
+    if rule.change_scans:
+        counts = layers["contradictions"][rows, cols][seen]
+        cells = ScanCells.of_update(update)
+        in_front = in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
+        new, applied_seen, forgotten = changed_sum(raw[seen], cells, counts, rule, in_front)
+        layers["contradictions"][rows, cols][seen] = counts
+        raw[seen] = new
+        applied = np.zeros_like(update.delta)
+        applied[seen] = applied_seen
+    else:  # changed_sum without detection, over the whole box (D = 0 where not observed)
+        new = raw + update.delta
+        if rule.clamp is not None:
+            new = np.where(seen, np.clip(new, rule.clamp[0], rule.clamp[1]), raw)
+        applied = update.delta if rule.clamp is None else new - raw
+        raw[...] = new
     layers["observed"][rows, cols] |= update.observed
     wide_rows, wide_cols = box_slices(grid_box, update.box.dilated(rule.radius))
     layers["filtered"][wide_rows, wide_cols] += filter_update(applied, rule.kernel)

@@ -245,8 +245,10 @@ def _in_front(
     """Per cell of the scan, whether it is a hit in settled free space (L below
     ``settled_free``) with L > 0 in the cell behind it along the ray from ``origin``, read
     before the scan changes L (cell_update.in_front_of_structure, the same float operations)."""
+    if not enabled:  # apply_cells reads it only when detecting changes
+        return np.zeros(0, dtype=np.bool_)
     front = np.zeros(index.size, dtype=np.bool_)
-    if not enabled or origin.size == 0:
+    if origin.size == 0:
         return front
     box_x0, box_y0, width, _, grid_x0, grid_y0, grid_width = geometry
     grid_height = raw.size // grid_width
@@ -342,13 +344,13 @@ def apply_cells(
                         old < 0 and update > 0 and not in_front[i]
                     ):
                         count = contradictions[cell] + 1
+                        forget = count >= change_scans
                     elif beside and old < settled_free:
                         count = contradictions[cell]
-                    forget = count >= change_scans
                     contradictions[cell] = 0 if forget else count
                     if forget:
                         forgotten += 1
-                new = np.float32(count) * update if forget else old + update
+                new = np.float32(change_scans) * update if forget else old + update
                 if clamp:
                     new = min(max(new, clamp_min), clamp_max)
                     applied = new - old

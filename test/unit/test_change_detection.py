@@ -89,6 +89,42 @@ def test_a_miss_beside_a_hit_of_the_same_scan_is_no_removal():
     assert counts.tolist() == [0, 0, 2, 2, 0]
 
 
+def test_a_count_kept_from_a_larger_change_scans_forgets_at_the_next_contradiction_only():
+    """Counts of 5 under change_scans 3 (lowered at run time, or a state file of N = 10): a
+    miss on an occupied cell forgets with L = 3 D, not 6 D; a miss beside a hit in settled
+    free space keeps its count and forgets nothing."""
+    assert observe(2.0, 5, [L_FREE], change_scans=3) == (float(np.float32(3) * L_FREE), 0, 1)
+    delta = np.array([L_FREE, L_FREE, L_FREE, L_OCC, L_FREE], dtype=np.float32)
+    cells = ScanCells(CellBox(0, 0, 5, 1), np.arange(5), delta)
+    old, counts = np.full(5, -50.0, dtype=np.float32), np.array([0, 0, 5, 0, 0], dtype=np.uint8)
+    new, _, forgotten = changed_sum(old, cells, counts, rule(3))
+    assert forgotten == 0 and counts.tolist() == [0, 0, 5, 1, 0] and np.array_equal(new, old + delta)
+
+
+@pytest.mark.skipif(not compiled.AVAILABLE, reason="numba is not installed")
+def test_engines_agree_when_change_scans_is_lowered_in_a_run():
+    maps = []
+    for engine in (Engine.NUMPY, Engine.NUMBA):
+        mapper = OnlineMapper(MapperConfig(change_scans=10, engine=engine))
+        scans = moved_obstacle_scans(40, 20)
+        for scan, pose in scans[:26]:  # six scans into the moved wall: counts of 6
+            mapper.insert_scan(scan, pose)
+        sixes = mapper.grid["contradictions"] == 6
+        assert np.count_nonzero(sixes) > 100 and mapper.changed_cells == 0
+        mapper.set_change_scans(3)
+        box = mapper.grid.box
+        mapper.insert_scan(*scans[26])  # the old wall's cells forget: L = 3 D, not 7 D
+        assert mapper.grid.box == box
+        assert np.count_nonzero(mapper.raw[sixes] == np.float32(3) * L_FREE) > 0.9 * np.count_nonzero(sixes)
+        for scan, pose in scans[27:]:
+            mapper.insert_scan(scan, pose)
+        maps.append(mapper)
+    numpy_map, numba_map = maps
+    assert numpy_map.changed_cells == numba_map.changed_cells > 100
+    for name in numpy_map.grid.layers:
+        assert np.array_equal(numpy_map.grid[name], numba_map.grid[name]), name
+
+
 def moved_obstacle_scans(count: int, moved_after: int) -> list[tuple[LaserScan, Pose2D]]:
     """A laser at the origin looking at a wall 2.5 m away across 90 degrees that is moved
     back to 4 m after ``moved_after`` scans (beams pass where it stood), with range noise."""
