@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ReplayError, ViewError
 from ..ingest.pipeline import StampedScan
 from ..ingest.pose_sync import Placement
-from ..view.server import LASER_SCAN, LiveView
+from ..view.server import LASER_SCAN, LiveView, closed_on_error
 from .plan import BagPlan
 from .timeline import MAP_TOPICS, MapSource, MapTimeline
 from .typestore import OCCUPANCY_GRID, TYPESTORE, occupancy_grid
@@ -33,10 +33,11 @@ class ReplayView:
 
     def __init__(self, view: LiveView, plans: list[BagPlan], frame: str, period: float, rate: float):
         self.view = view
-        for topic in dict.fromkeys(topic for plan in plans for topic in plan.scan_topics):
-            view.add_channel(topic, LASER_SCAN)
-        for topic in MAP_TOPICS:
-            view.add_channel(topic, OCCUPANCY_GRID, latched=True)
+        with closed_on_error(view):
+            for topic in dict.fromkeys(topic for plan in plans for topic in plan.scan_topics):
+                view.add_channel(topic, LASER_SCAN)
+            for topic in MAP_TOPICS:
+                view.add_channel(topic, OCCUPANCY_GRID, latched=True)
         self.frame = frame
         self.rate = rate
         self._maps = MapTimeline(self, period, frame)
@@ -107,7 +108,6 @@ class ReplayView:
 def open_view(port: int, plans: list[BagPlan], period: float, rate: float) -> ReplayView:
     """The view on ``port``; raises ReplayError (one line) if it cannot be served."""
     try:
-        view = LiveView(port, "mrf_replay")
+        return ReplayView(LiveView(port, "mrf_replay"), plans, plans[0].fixed_frame, period, rate)
     except ViewError as error:
         raise ReplayError(f"--foxglove: {error}") from None
-    return ReplayView(view, plans, plans[0].fixed_frame, period, rate)

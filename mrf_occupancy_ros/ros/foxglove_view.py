@@ -19,7 +19,7 @@ from sensor_msgs.msg import LaserScan
 from ..errors import ViewError
 from ..ingest.pipeline import StampedScan
 from ..ingest.pose_sync import Placement
-from ..view.server import DIAGNOSTIC_ARRAY, LASER_SCAN, OCCUPANCY_GRID, LiveView
+from ..view.server import DIAGNOSTIC_ARRAY, LASER_SCAN, OCCUPANCY_GRID, TF_TOPIC, LiveView, closed_on_error
 from .health import WARN_THROTTLE
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -35,10 +35,11 @@ class NodeView:
             node.resolve_topic_name(name) for name in ("map", "map_raw", "scan")
         )
         self.view = LiveView(port, node.get_fully_qualified_name())
-        self.view.add_channel(self.map_topic, OCCUPANCY_GRID, latched=True)
-        self.view.add_channel(self.raw_topic, OCCUPANCY_GRID, latched=True)
-        self.view.add_channel(self.scan_topic, LASER_SCAN)
-        self.view.add_channel(DIAGNOSTICS_TOPIC, DIAGNOSTIC_ARRAY)
+        with closed_on_error(self.view):
+            self.view.add_channel(self.map_topic, OCCUPANCY_GRID, latched=True)
+            self.view.add_channel(self.raw_topic, OCCUPANCY_GRID, latched=True)
+            self.view.add_channel(self.scan_topic, LASER_SCAN)
+            self.view.add_channel(DIAGNOSTICS_TOPIC, DIAGNOSTIC_ARRAY)
 
     def maps(self, filtered: OccupancyGrid, raw: OccupancyGrid) -> None:
         """The maps just published on map and map_raw."""
@@ -56,7 +57,9 @@ class NodeView:
             self._safely(lambda: self.view.log(self.scan_topic, serialize_message(msg), self._now()))
 
     def laser_pose(self, item: StampedScan, placement: Placement) -> None:
-        """Where an integrated scan was taken (ScanPipeline.on_integrated)."""
+        """Where an integrated scan was taken (ScanPipeline.on_integrated), if a client listens."""
+        if not self.view.wanted(TF_TOPIC):
+            return
         pose, mirrored = placement.pose, placement.mirrored
         self._safely(
             lambda: self.view.log_laser_pose(

@@ -19,6 +19,7 @@ import contextlib
 import importlib
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
@@ -77,6 +78,18 @@ def laser_transform(stamp_ns: int, parent: str, child: str, pose: Pose2D, mirror
         ),
     )
     return bytes(TYPESTORE.serialize_cdr(types[TF_TYPE](transforms=[transform]), TF_TYPE))
+
+
+@contextlib.contextmanager
+def closed_on_error(view: LiveView) -> Iterator[None]:
+    """Set up a started ``view`` in the block: on any error the server is stopped and the
+    error raised as ViewError (one line), so that no server outlives a failed set-up."""
+    try:
+        yield
+    except Exception as error:
+        view.close()
+        message = " ".join(str(error).split()) or type(error).__name__
+        raise ViewError(f"cannot set up the Foxglove view: {message}") from None
 
 
 @dataclass(frozen=True)
