@@ -167,6 +167,7 @@ def map_bag(
     pose_shift = plan.clock_shifts_ns.get(plan.pose_topic or "", 0)
     transforms, pending = plan.transforms, 0
     path_start = len(mapper.path)
+    last_truth: Any = None
 
     def clock(log_ns: int) -> float:
         return (log_ns + plan.clock_offset_ns) * 1e-9
@@ -210,12 +211,14 @@ def map_bag(
                     _retime(message.message.header, pose_shift)
                 pipeline.add_pose_msg(message.message, now)
             else:  # the truth topic: its last message is the world as the bag ends
-                info = message.message.info
-                origin = (info.origin.position.x, info.origin.position.y)
-                run.truth = truth_from_grid(grid_values(message.message), info.resolution, origin)
-                run.truth_frame = frame_id(message.message)
+                last_truth = message.message
     transforms_until(transforms[-1][0] if transforms else 0)
     pipeline.flush()
+    if last_truth is not None:
+        info = last_truth.info
+        origin = (info.origin.position.x, info.origin.position.y)
+        run.truth = truth_from_grid(grid_values(last_truth), info.resolution, origin)
+        run.truth_frame = frame_id(last_truth)
     run.path = np.array(mapper.path[path_start:], dtype=np.float64).reshape(-1, 2)
     written = _outside_mapping(timeline, view) - written
     run.seconds = time.perf_counter() - started - written
@@ -309,7 +312,7 @@ def _map_bags(
     order = "clamping is on" if config.clamp else "change detection is on (change_scans)"
     if not config.additive and wanted and len(plans) > 1:
         notes.append(f"{order}, so the maps of the bags do not add up: mapped in order in one process")
-    parallel = wanted and not (not config.additive and len(plans) > 1)
+    parallel = wanted and (config.additive or len(plans) == 1)
     runs: list[BagRun] = []
     if parallel:
         from .cluster import map_on_cluster  # imports dask: only here, never for --jobs 1

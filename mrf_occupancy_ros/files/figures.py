@@ -154,11 +154,12 @@ def side_by_side(
 ) -> Figure:
     """map_figure of maps on one lattice in one row, or stacked top to bottom when their
     known part is more than twice as wide as high."""
-    x0, y0, x1, y1 = known_limits(maps, resolution, origin)
+    limits = known_limits(maps, resolution, origin)
+    x0, y0, x1, y1 = limits
     grid, names = [list(maps)], [list(labels)]
     if x1 - x0 > 2 * (y1 - y0):
         grid, names = [[values] for values in maps], [[label] for label in labels]
-    return map_figure(grid, names, resolution, origin, title=title, paths=paths, mode=mode)
+    return map_figure(grid, names, resolution, origin, limits=limits, title=title, paths=paths, mode=mode)
 
 
 def new_figure(inches: tuple[float, float]) -> Figure:
