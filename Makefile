@@ -69,7 +69,7 @@ filtering: $(STAMP)
 # OctoMap itself (octomap-python), for item 0's ratio; the C reference builds from ../shared/cref.
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -c constraints.txt octomap-python
-	$(BIN)/mrf_bench --out docs/performance --scale-out 8 --changes 600,6000
+	$(BIN)/mrf_bench --out docs/performance --user-path 3 --scale-out 8 --changes 600,6000
 
 # The node under a 40 Hz scan stream for MRF_SOAK_SECONDS (default 600 s): memory and per-scan time.
 soak: $(STAMP)

@@ -29,8 +29,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core import engine
 from ..core.config import MapperConfig
-from ..core.mapper import InsertResult, OnlineMapper
+from ..core.mapper import OnlineMapper
+from ..core.modes import Engine
 from ..core.scan import LaserScan, Pose2D, validate_pose, validate_scan
 from ..evaluation.heldout import HeldOutScan
 from ..evaluation.metrics import ScanView
@@ -51,7 +53,8 @@ if TYPE_CHECKING:
 
 
 class TrackedMapper(OnlineMapper):
-    """An OnlineMapper that also remembers where each integrated scan was taken (``path``:
+    """An OnlineMapper fed by queue_scan (poses are known offline: scans are integrated
+    many per compiled call) that also remembers where each scan it took was taken (``path``:
     the laser's x, y in m, in the map's frame) and, with ``track``, which beams it had
     (``views``), so the observable cells can be worked out for metrics; with
     ``holdout_every`` k > 0 it keeps every k-th scan it is given out of the map, in
@@ -66,20 +69,19 @@ class TrackedMapper(OnlineMapper):
         self.held_out: list[HeldOutScan] = []
         self._given = 0
 
-    def insert_scan(self, scan: LaserScan, laser_pose: Pose2D) -> InsertResult:
+    def queue_scan(self, scan: LaserScan, laser_pose: Pose2D) -> None:
         self._given += 1
         if self.holdout_every and self._given % self.holdout_every == 0:
             validate_scan(scan)
             validate_pose(laser_pose)
             self.held_out.append(HeldOutScan(scan, laser_pose))
-            return InsertResult(0, None)
-        result = super().insert_scan(scan, laser_pose)
+            return
+        super().queue_scan(scan, laser_pose)
         self.path.append((laser_pose.x, laser_pose.y))
         if self.track:
             angles = scan.angle_min + scan.angle_increment * np.arange(scan.ranges.size)
             reach = min(scan.range_max, self.config.sensor.max_range)
             self.views.append(ScanView(laser_pose, angles[~np.isnan(scan.ranges)], reach))
-        return result
 
 
 def pose_source(plan: BagPlan, values: dict[str, Value]) -> PoseSource:
@@ -92,8 +94,11 @@ def pose_source(plan: BagPlan, values: dict[str, Value]) -> PoseSource:
 
 
 def bag_pipeline(plan: BagPlan, mapper: OnlineMapper, values: dict[str, Value]) -> ScanPipeline:
-    """The pipeline that maps ``plan``'s bag into ``mapper``, in the plan's fixed frame."""
-    return pipeline_from_params(mapper, values, pose_source(plan, values), plan.fixed_frame)
+    """The pipeline that maps ``plan``'s bag into ``mapper``, in the plan's fixed frame, by
+    its queue_scan."""
+    pipeline = pipeline_from_params(mapper, values, pose_source(plan, values), plan.fixed_frame)
+    pipeline.insert = mapper.queue_scan
+    return pipeline
 
 
 def _retime(header: Any, shift_ns: int) -> None:
@@ -214,6 +219,7 @@ def map_bag(
                 last_truth = message.message
     transforms_until(transforms[-1][0] if transforms else 0)
     pipeline.flush()
+    mapper.flush()
     if last_truth is not None:
         info = last_truth.info
         origin = (info.origin.position.x, info.origin.position.y)
@@ -245,6 +251,8 @@ class MappingResult:
     timeline_messages: int = 0
     timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
+    kernel_wait_seconds: float = 0.0
+    """Time spent before mapping waiting for the compiled kernels to load."""
 
     @property
     def paths(self) -> list[np.ndarray]:
@@ -303,6 +311,9 @@ def _map_bags(
     view: ReplayView | None = None,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
+    waiting = time.perf_counter()
+    if config.engine == Engine.NUMBA:
+        engine.loaded_kernels()  # the rest of a background load: shorter than numpy's mapping
     started = time.perf_counter()
     notes: list[str] = []
     frames = sorted({plan.fixed_frame for plan in plans})
@@ -371,7 +382,9 @@ def _map_bags(
         notes.append(f"no metrics: {frames}")
         truth = None
     seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
-    return MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
+    result = MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
+    result.kernel_wait_seconds = started - waiting
+    return result
 
 
 def _outside_mapping(timeline: MapTimeline | None, view: ReplayView | None) -> float:

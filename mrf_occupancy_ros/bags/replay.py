@@ -243,12 +243,14 @@ def _bag_entry(run: BagRun) -> dict[str, Any]:
 
 
 def engine_summary(result: MappingResult) -> dict[str, Any]:
-    """Which engine mapped the scans: numba's kernels load in the background (their
-    seconds are not mapping time) while the numpy engine maps the first scans."""
+    """Which engine mapped the scans: numba's kernels load in the background while the
+    bags are planned, and mapping waits for the rest of their load (``kernel_wait_seconds``,
+    not mapping time): the numpy engine is some forty times slower per scan."""
     mappers = {id(run.mapper): run.mapper for run in result.runs}.values()
     return {
         "compiled_scans": sum(mapper.compiled_scans for mapper in mappers),
         "numba_load_seconds": None if engine.load_seconds is None else round(engine.load_seconds, 4),
+        "kernel_wait_seconds": round(result.kernel_wait_seconds, 4),
         "numba_load_error": engine.load_error,
     }
 
@@ -266,7 +268,7 @@ def nothing_mapped_reason(summary: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
-    engine.load_in_background()  # meanwhile the first scans are mapped by the numpy engine
+    engine.load_in_background()  # while the bags are planned; mapping waits for the rest
     bags, values, params_source = load_values(args)
     mapper_config(values)  # fail early on a parameter set the core cannot use
     if args.live and len(bags) != 1:

@@ -1,9 +1,14 @@
 """``mrf_bench``: how fast the mapper is on this machine, written to JSON, Markdown and SVG.
 
     mrf_bench [--out DIR] [--scans N] [--repeats N] [--live-seconds S] [--datasets DIR] [--numpy]
-              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR] [--only-changes] [--no-progress]
+              [--scale-out BAGS] [--changes HISTORIES] [--rosbags DIR] [--only-changes]
+              [--user-path REPEATS] [--campus SCANS] [--only-user-path] [--no-progress]
 
-Measures (medians over repeated runs; see bench_core, bench_native and bench_live): 0. the
+Measures (medians over repeated runs; see bench_core, bench_native and bench_live): U. with
+``--user-path REPEATS`` (`make bench`: 3), mapping as a user runs it: ``mrf_replay BAG`` in
+a fresh process beside the C reference on the same scans (the Intel lab log at 180 and
+1075 beams, and ``--campus`` scans of a simulated 300 m campus with 80 m beams), as
+ratios, with the whole run and peak memory per cell (bench.user_path); 0. the
 per-scan update beside the C reference mapper of ../shared/cref and OctoMap 1.10, on the
 same scans, as ratios (when the reference and octomap-python are there); 1. scans/s of the
 core's per-scan update with and without the filter, Hokuyo-class scans in a simulated
@@ -20,7 +25,8 @@ shared logs (``--datasets``) and robot bags (``--rosbags``) when there (bench.ch
 ``--numpy`` uses the numpy reference path instead of the compiled kernels. Writes
 DIR/bench.json, DIR/bench.md and DIR/bench.png + .svg, and with ``--changes`` item 8 on its
 own too: DIR/changes.json, changes.md and changes.png + .svg (the share of each change's cells
-right, by mode); ``--only-changes`` runs item 8 alone. bench.plot and bench.plot_changes redraw
+right, by mode); ``--only-changes`` runs item 8 alone, ``--only-user-path`` item U alone
+(DIR/user_path.json and user_path.md). bench.plot and bench.plot_changes redraw
 the figures from the JSON files. On a terminal, items 1, 2, 4, 6, 7 and 8 show a bar of their
 scans on stderr (``--no-progress``: none).
 """
@@ -46,7 +52,7 @@ from tqdm import tqdm
 from ..core import compiled
 from ..core.modes import Engine
 from ..errors import LiveError
-from . import changes, cluster, core, native
+from . import changes, cluster, core, native, user_path
 from .bars import Advance, Bars
 from .live import RATIO_KEYS, live_and_viewed
 from .plot import write_plot
@@ -125,6 +131,9 @@ def run(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         "workload": workload.as_dict(),
         "targets": TARGETS,
     }
+    if args.user_path:
+        log("U. mrf_replay of bags beside the C reference mapper, on the same scans ...")
+        results["user_path"] = user_path.run(args.datasets, args.cref, args.user_path, args.campus, log)
     log("0. beside the C reference mapper and OctoMap, on the same scans ...")
     results["native"] = native_item(args, workload, log)
     log("1. per-scan update, filter on and off ...")
@@ -203,7 +212,8 @@ def native_rows(results: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 def table(results: dict[str, Any]) -> str:
     """The Markdown table of results against the targets."""
-    rows = [("item", "measured", "target"), *native_rows(results.get("native", {}))]
+    rows = [("item", "measured", "target"), *user_path.table_rows(results.get("user_path", {}))]
+    rows += native_rows(results.get("native", {}))
     for name, item in results["throughput"].items():
         label = "no-return clearing on" if name == "clear_on_no_return" else "no-return clearing off"
         rows += [
@@ -297,6 +307,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=7, help="timed runs per measurement")
     parser.add_argument("--live-seconds", type=float, default=60.0, help="0 skips the live item")
     parser.add_argument(
+        "--user-path", type=int, default=0, metavar="REPEATS",
+        help="U. mrf_replay runs per workload beside the C reference (0: skip; make bench: 3)",
+    )  # fmt: skip
+    parser.add_argument("--campus", type=int, default=2008, help="U. simulated campus scans (0: none)")
+    parser.add_argument(
         "--datasets", type=Path, default=DEFAULT_DATASETS,
         help="CARMEN logs, */*.log.gz (default ../shared/datasets)",
     )  # fmt: skip
@@ -321,6 +336,10 @@ def main(argv: list[str] | None = None) -> None:
         "--only-changes", action="store_true",
         help="run item 8 alone (histories of --changes, default 600,6000): changes.json, .md, .png, .svg",
     )  # fmt: skip
+    parser.add_argument(
+        "--only-user-path", action="store_true",
+        help="run item U alone (--user-path repeats, default 3): user_path.json and user_path.md",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     args = parser.parse_args(argv)
     bad_scale_out = args.scale_out < 0 or args.scale_out == 1
@@ -338,6 +357,12 @@ def main(argv: list[str] | None = None) -> None:
         print(f"mrf_bench: cannot create {args.out}: {error}", file=sys.stderr)
         sys.exit(2)
     log = lambda message: tqdm.write(message, file=sys.stderr)  # noqa: E731 (above a bar, if one is shown)
+    if args.only_user_path:
+        repeats = args.user_path or 3
+        measured = user_path.run(args.datasets, args.cref, repeats, args.campus, log)
+        results = {"machine": machine(), "user_path": measured}
+        write_user_path(args.out, results)
+        return
     if args.only_changes:
         args.changes = args.changes or DEFAULT_HISTORIES
         bars = scan_bars(args.no_progress)
@@ -352,6 +377,17 @@ def main(argv: list[str] | None = None) -> None:
     print(f"wrote {args.out / 'bench.json'}, bench.md, bench.png and bench.svg")
     if "changes" in results:
         write_changes(args.out, results)
+
+
+def write_user_path(out: Path, results: dict[str, Any]) -> None:
+    """Item U on its own: user_path.json (with the machine) and user_path.md."""
+    (out / "user_path.json").write_text(json.dumps(results, indent=2) + "\n")
+    rows = [("item", "measured", "target"), *user_path.table_rows(results["user_path"])]
+    lines = [f"| {' | '.join(row)} |" for row in rows]
+    lines.insert(1, "|---|---|---|")
+    (out / "user_path.md").write_text("\n".join(lines) + "\n")
+    print((out / "user_path.md").read_text(), end="")
+    print(f"wrote {out / 'user_path.json'} and user_path.md")
 
 
 def write_changes(out: Path, results: dict[str, Any]) -> None:

@@ -16,6 +16,9 @@
 - ``edge_values``: the edge mode's published log-odds at listed cells (filter_edge), the
   per-cell float operations of filter_edge.edge_at.
 - ``dilated_cells``: the scan's cells grown by the kernel radius, each once.
+- ``beam_ends``: sensor_model.beam_ends after numpy's cos and sin (the same floats).
+- ``walk_scans`` and ``apply_scans``: scan_cells and apply_cells (with the edge mode's
+  values) of a batch of scans in one call each (scan_queue: offline, two worker threads).
 
 A scan's cells are tracked in bitmaps over the scan box (one bit per cell), the filter's
 target columns in one bitmap row per source row, so nothing is allocated per map cell.
@@ -658,6 +661,121 @@ def dilated_cells(index: np.ndarray, width: int, height: int, radius: int) -> np
     return _set_bits(seen, count)
 
 
+@_jit
+def beam_ends(
+    ranges: np.ndarray, cos: np.ndarray, sin: np.ndarray, x: float, y: float, resolution: float,
+    range_min: float, range_max: float, max_range: float, no_return_length: float, length_limit: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """sensor_model.beam_ends after its angles' cos and sin (numpy's, so both engines place
+    the beams alike), with its float operations: (origin (2,), ends (n, 2) of the used beams
+    in continuous cells, hit (n,), box (4,): x0, y0, x1, y1). ``no_return_length`` is the
+    length a no-return beam clears (negative: it is not used)."""
+    cut = min(max_range, range_max)
+    count = 0
+    for b in range(ranges.size):
+        r = ranges[b]
+        inside = r >= range_min and r <= range_max
+        no_return = r == math.inf or (r > range_max and math.isfinite(r))
+        count += inside or (no_return and no_return_length >= 0.0)
+    origin = np.empty(2, dtype=np.float64)
+    origin[0], origin[1] = x / resolution, y / resolution
+    ends = np.empty((count, 2), dtype=np.float64)
+    hit = np.empty(count, dtype=np.bool_)
+    low_x = high_x = math.floor(origin[0])
+    low_y = high_y = math.floor(origin[1])
+    n = 0
+    for b in range(ranges.size):
+        r = ranges[b]
+        inside = r >= range_min and r <= range_max
+        no_return = r == math.inf or (r > range_max and math.isfinite(r))
+        if inside:
+            hit[n] = r <= max_range
+            length = r if hit[n] else cut
+        elif no_return and no_return_length >= 0.0:
+            hit[n] = False
+            length = no_return_length
+        else:
+            continue
+        scale = min(length, length_limit) / resolution
+        ends[n, 0], ends[n, 1] = origin[0] + scale * cos[b], origin[1] + scale * sin[b]
+        low_x, high_x = min(low_x, math.floor(ends[n, 0])), max(high_x, math.floor(ends[n, 0]))
+        low_y, high_y = min(low_y, math.floor(ends[n, 1])), max(high_y, math.floor(ends[n, 1]))
+        n += 1
+    box = np.array([low_x, low_y, high_x + 1, high_y + 1], dtype=np.int64)
+    return origin, ends, hit, box
+
+
+@_jit
+def walk_scans(
+    origins: np.ndarray, ends: np.ndarray, hit: np.ndarray, offsets: np.ndarray, boxes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """scan_cells of scans 0, 1, ... in one call: scan s has the laser at ``origins[s]``,
+    the beams ``offsets[s]`` to ``offsets[s + 1]`` - 1 of ``ends`` and ``hit`` (continuous
+    global cells) and the box ``boxes[s]`` (x0, y0, x1, y1). Returns every scan's (index,
+    occupied) one after another, and where each scan's cells start (n + 1,)."""
+    bound = 0  # a ray visits |cells along x| + |cells along y| + 1 cells
+    for s in range(boxes.shape[0]):
+        for b in range(offsets[s], offsets[s + 1]):
+            bound += abs(math.floor(ends[b, 0]) - math.floor(origins[s, 0])) + 1
+            bound += abs(math.floor(ends[b, 1]) - math.floor(origins[s, 1]))
+    index = np.empty(bound, dtype=np.int64)
+    occupied = np.empty(bound, dtype=np.bool_)
+    starts = np.zeros(boxes.shape[0] + 1, dtype=np.int64)
+    for s in range(boxes.shape[0]):
+        box_x0, box_y0 = boxes[s, 0], boxes[s, 1]
+        first, last = offsets[s], offsets[s + 1]
+        cells, hits = scan_cells(
+            origins[s], ends[first:last], hit[first:last], box_x0, box_y0, boxes[s, 2] - box_x0,
+            boxes[s, 3] - box_y0,
+        )  # fmt: skip
+        starts[s + 1] = starts[s] + cells.size
+        index[starts[s] : starts[s + 1]] = cells
+        occupied[starts[s] : starts[s + 1]] = hits
+    return index[: starts[-1]], occupied[: starts[-1]], starts
+
+
+@_jit
+def apply_scans(
+    index: np.ndarray, occupied: np.ndarray, starts: np.ndarray, boxes: np.ndarray, origins: np.ndarray,
+    grid: tuple, layers: tuple, kernel: np.ndarray, switches: tuple, bounds: tuple, deltas: tuple,
+    edge_radius: int, edge_bounds: tuple,
+) -> np.ndarray:  # fmt: skip
+    """apply_cells of the scans walk_scans walked (``index``, ``occupied``, ``starts``), in
+    turn. ``grid`` is (grid_x0, grid_y0, grid_width), ``deltas`` (l_occ, l_free) in float32,
+    the rest as apply_cells takes them (trinary values only). With ``edge_radius`` > 0 the
+    edge mode's filtered values are refreshed within it of each scan's cells afterwards, as
+    cell_update.apply_cells does (``edge_bounds``: filter_modes.GateThresholds). Returns
+    (observed cells, cells that forgot their past) per scan, (n, 2)."""
+    grid_x0, grid_y0, grid_width = grid
+    l_occ, l_free = deltas
+    raw, observed, _, filtered, filtered_known, filtered_values, _ = layers
+    occupied_above, free_below = bounds[2], bounds[3]
+    done = np.zeros((boxes.shape[0], 2), dtype=np.int64)
+    for s in range(boxes.shape[0]):
+        box_x0, box_y0 = boxes[s, 0], boxes[s, 1]
+        width, height = boxes[s, 2] - box_x0, boxes[s, 3] - box_y0
+        cells = index[starts[s] : starts[s + 1]]
+        delta = np.empty(cells.size, dtype=np.float32)
+        for i in range(cells.size):
+            delta[i] = l_occ if occupied[starts[s] + i] else l_free
+        geometry = (box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width)
+        done[s, 0] = cells.size
+        done[s, 1] = apply_cells(cells, delta, geometry, layers, kernel, switches, bounds, origins[s])
+        if edge_radius == 0:
+            continue
+        targets = dilated_cells(cells, width, height, edge_radius)
+        wide = width + 2 * edge_radius
+        shift_x, shift_y = box_x0 - edge_radius - grid_x0, box_y0 - edge_radius - grid_y0
+        for i in range(targets.size):
+            targets[i] = (targets[i] // wide + shift_y) * grid_width + targets[i] % wide + shift_x
+        values = edge_values(targets, raw, filtered, observed, grid_width, kernel, edge_bounds)
+        for i in range(targets.size):
+            cell = np.uint64(targets[i])
+            known = filtered_known[cell]
+            filtered_values[cell] = _trinary(values[i], occupied_above, free_below) if known else -1
+    return done
+
+
 def warm_up() -> None:
     """Load (or compile, the first time) every kernel for the mapper's array types."""
     if not AVAILABLE:
@@ -678,6 +796,16 @@ def warm_up() -> None:
     )  # fmt: skip
     dilated = dilated_cells(index, 3, 2, 1)
     edge_values(dilated, layer32, layer32, flags, 5, kernel, (one, one, -one, one, one))
+    ranges = np.array([1.0, math.inf])
+    origin, ends, hit, box = beam_ends(
+        ranges, np.ones(2), np.zeros(2), 0.5, 0.5, 1.0, 0.0, 5.0, 5.0, 1.0, 1e9
+    )
+    origins, boxes = origin.reshape(1, 2), box.reshape(1, 4)
+    walked = walk_scans(origins, ends, hit, np.array([0, ends.shape[0]]), boxes)
+    apply_scans(
+        *walked, boxes, origins, (-1, -1, 5), layers, kernel, (True, False, True, False, 0, 1), bounds,
+        (one, -one), 1, (one, one, -one, one, one),
+    )  # fmt: skip
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]
     walk_rays(np.array([0.5, 0.5]), np.array([[2.5, 1.5]]), np.array([True]), 0, 1, 0, 0, 3, *bitmaps[:2])
     merged_cells(*bitmaps)

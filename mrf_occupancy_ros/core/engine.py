@@ -5,9 +5,11 @@ between two scans.
 numba is imported, and its cached machine code loaded (compiled, the first time after an
 install: ten seconds or more), only when asked for. ``kernels()`` loads them in the
 caller's thread, for a library user or a test that wants the compiled path from the
-first scan. A process that must answer at once (the node, a replay) calls
-``load_in_background()`` first: its mappers start on the numpy engine and take the
-kernels for the next scan once they are ready. Without numba (or with NUMBA_DISABLE_JIT)
+first scan. A process that must answer at once (the node) calls ``load_in_background()``
+first: its mappers start on the numpy engine and take the kernels for the next scan once
+they are ready. A replay starts the load in the background too, plans its bags meanwhile
+and waits for the rest (``loaded_kernels``): offline nothing is gained by mapping at numpy
+speed. Without numba (or with NUMBA_DISABLE_JIT)
 there are no kernels and the numpy engine does everything.
 """
 
@@ -24,6 +26,7 @@ _loaded = threading.Event()
 _kernels: ModuleType | None = None
 _loader: threading.Thread | None = None
 _helper: ThreadPoolExecutor | None = None
+_stages: dict[str, ThreadPoolExecutor] = {}
 _CORES = os.cpu_count() or 1  # asked once: os.cpu_count() costs 0.04 ms, a tenth of a scan's rays
 load_seconds: float | None = None
 """How long loading (or compiling) the kernels took, once they are loaded."""
@@ -66,6 +69,16 @@ def kernels() -> ModuleType | None:
     return _kernels
 
 
+def loaded_kernels() -> ModuleType | None:
+    """The compiled kernels once loaded: the end of a background load waited for, or
+    loaded now in this thread if none was started."""
+    with _lock:
+        started = _loader is not None
+    if started:
+        _loaded.wait()
+    return kernels()
+
+
 def ready() -> bool:
     """Whether the kernels have been loaded (or found missing)."""
     return _loaded.is_set()
@@ -86,3 +99,14 @@ def helper() -> ThreadPoolExecutor | None:
         if _helper is None:
             _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrf-kernels")
     return _helper
+
+
+def stage(name: str) -> ThreadPoolExecutor | None:
+    """A worker thread of its own for one stage of queued work (scan_queue), running its
+    tasks in the order they came; None on a machine with one core."""
+    if _CORES < 2:
+        return None
+    with _lock:
+        if name not in _stages:
+            _stages[name] = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"mrf-{name}")
+    return _stages[name]

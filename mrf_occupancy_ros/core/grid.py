@@ -135,9 +135,18 @@ class GrowingGrid:
         rows, cols = target.y1 - target.y0, target.x1 - target.x0
         old_box = self.box
         for name, spec in self._layer_specs.items():
-            new = np.full((rows, cols), spec.fill, dtype=spec.dtype)
+            new = _filled((rows, cols), spec)
             if old_box.cells:
                 r0, c0 = old_box.y0 - target.y0, old_box.x0 - target.x0
                 new[r0 : r0 + self.shape[0], c0 : c0 + self.shape[1]] = self.layers[name]
             self.layers[name] = new
         self.box = target
+
+
+def _filled(shape: tuple[int, int], spec: Layer) -> np.ndarray:
+    """A new layer of ``spec``'s fill; a zero fill is left to the operating system (calloc:
+    pages are zeroed when first touched, so the unknown part of a large map costs nothing
+    until it is written)."""
+    if spec.fill == 0:
+        return np.zeros(shape, dtype=spec.dtype)
+    return np.full(shape, spec.fill, dtype=spec.dtype)

@@ -16,6 +16,9 @@ keeps confident raw obstacles and structures that F would erode, or the ``edge``
 filter with its cliques cut at structures' edges); they are refreshed within ``margin``
 (filter_modes.value_radius) of the cells a scan observed.
 
+Offline, ``queue_scan`` places each scan at once and integrates them in batches beside the
+caller (scan_queue), with the same maps.
+
 The per-scan rule (cell_update.UpdateRule: kernel, thresholds, modes) is built once per
 configuration; the engine is the configuration's ``engine``: the compiled kernels for the
 modes they implement once loaded (engine), the numpy reference otherwise.
@@ -44,6 +47,7 @@ from .filtering import DIRECT_MAX_TAPS
 from .grid import CellBox, GrowingGrid, Layer
 from .modes import Engine
 from .scan import LaserScan, Pose2D, validate_pose, validate_scan
+from .scan_queue import ScanQueue, batchable
 from .sensor_model import ScanCells, ScanUpdate, beam_ends, scan_cells
 
 LAYERS = {
@@ -72,7 +76,10 @@ class OnlineMapper:
 
     def __init__(self, config: MapperConfig | None = None):
         self.config = config or MapperConfig()
-        self.grid = GrowingGrid(self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk)
+        self._grid = GrowingGrid(
+            self.config.resolution, LAYERS, self.config.max_cells, self.config.grow_chunk
+        )
+        self._queue = ScanQueue()
         self.kernel = self.config.filter.kernel()
         self.rule = UpdateRule.of(self.config, self.kernel)
         """What a scan does to the layers (built again by set_filter and set_output)."""
@@ -84,10 +91,21 @@ class OnlineMapper:
         if self.config.engine == Engine.NUMBA:
             engine.kernels()  # loads them now, unless a background load was started
 
+    @property
+    def grid(self) -> GrowingGrid:
+        """The layers, with every queued scan integrated (queue_scan)."""
+        self.flush()
+        return self._grid
+
+    def __getstate__(self) -> dict[str, object]:
+        """Copied or pickled with every queued scan integrated."""
+        self.flush()
+        return self.__dict__.copy()
+
     # -- geometry -------------------------------------------------------------------
     @property
     def resolution(self) -> float:
-        return self.grid.resolution
+        return self._grid.resolution
 
     @property
     def origin(self) -> tuple[float, float]:
@@ -144,17 +162,56 @@ class OnlineMapper:
         """
         validate_scan(scan)
         validate_pose(laser_pose)
-        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution)
+        kernels = self._kernels()
+        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution, kernels)
         if beams.count == 0:
             return InsertResult(0, None)
         try:
             self.grid.ensure(beams.box.dilated(self.margin))
         except MapCapacityError as error:
             raise ScanRejected(Reason.MAP_TOO_LARGE, str(error)) from None
-        kernels = self._kernels()
         self.compiled_scans += kernels is not None
         cells = scan_cells(beams, self.config.sensor, kernels)
         return self._apply_cells(cells, kernels) if self._sparse else self._apply_dense(cells.dense())
+
+    def queue_scan(self, scan: LaserScan, laser_pose: Pose2D) -> None:
+        """insert_scan, integrated later with other queued scans, a batch per compiled call
+        on the engine's worker threads (scan_queue), for callers that read the maps only
+        now and then (offline replay); reading any layer, ``grid`` or a map first
+        integrates every queued scan. Raises as insert_scan does, at once, queueing nothing. Without
+        the compiled kernels, or with a rule they do not implement wholly, the scan is
+        integrated at once."""
+        kernels = self._kernels()
+        if kernels is None or not batchable(self.rule, self._sparse):
+            self.insert_scan(scan, laser_pose)
+            return
+        validate_scan(scan)
+        validate_pose(laser_pose)
+        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution, kernels)
+        if beams.count == 0:
+            return
+        grid, needed = self._grid, beams.box.dilated(self.margin)
+        try:
+            growth = grid.growth_for(needed)
+        except MapCapacityError as error:
+            raise ScanRejected(Reason.MAP_TOO_LARGE, str(error)) from None
+        if growth is not None:
+            self.flush()  # no batch may run on the layers growing replaces
+            grid.ensure(needed)
+        self.compiled_scans += 1
+        if self._queue.add(beams):
+            self._queue.submit(grid, self.rule, self.config.sensor, kernels)
+
+    def flush(self) -> None:
+        """Integrate every queued scan (queue_scan) and wait until they are in the maps."""
+        if self._queue.idle:
+            return
+        kernels = engine.kernels()
+        assert kernels is not None  # scans are queued only with the kernels loaded
+        self._queue.submit(self._grid, self.rule, self.config.sensor, kernels)
+        scans, forgotten = self._queue.wait()
+        self.revision += scans
+        self.changed_cells += forgotten
 
     def apply_update(self, update: ScanUpdate) -> InsertResult:
         """Add one update D to L and v_n (*) D to F (the grid must already hold the update's
@@ -190,6 +247,7 @@ class OnlineMapper:
 
         Raises ValueError (bad parameters) or MapCapacityError, changing nothing.
         """
+        self.flush()
         kernel = filter_config.kernel()
         config = replace(self.config, filter=filter_config)
         rule = UpdateRule.of(config, kernel)
@@ -208,6 +266,7 @@ class OnlineMapper:
 
     def set_output(self, output: OutputConfig) -> None:
         """Use another OccupancyGrid value mapping; all values are recomputed."""
+        self.flush()
         self.config = replace(self.config, output=output)
         self.rule = UpdateRule.of(self.config, self.kernel)
         refresh_values(self.grid.layers, self.grid.box, self.grid.box, self.rule)
@@ -219,6 +278,7 @@ class OnlineMapper:
         switching detection on or off starts every count afresh.
 
         Raises ValueError (out of range), changing nothing."""
+        self.flush()
         config = replace(self.config, change_scans=change_scans)
         if (change_scans == 0) != (self.config.change_scans == 0):
             self.grid["contradictions"][...] = 0
@@ -227,6 +287,7 @@ class OnlineMapper:
 
     def set_engine(self, engine_choice: Engine) -> None:
         """Map the next scans with another engine (the maps are the same, bit for bit)."""
+        self.flush()
         self.config = replace(self.config, engine=engine_choice)
 
     def add(self, other: OnlineMapper) -> None:

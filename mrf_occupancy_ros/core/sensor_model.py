@@ -113,11 +113,25 @@ class ScanCells:
         return ScanUpdate(self.box, delta, observed, self.origin)
 
 
-def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: float) -> BeamEnds:
-    """End points of the beams that update the map, for a validated scan and pose."""
+def beam_ends(
+    scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: float, kernels: ModuleType | None = None
+) -> BeamEnds:
+    """End points of the beams that update the map, for a validated scan and pose: by the
+    compiled ``kernels`` (engine.kernels()) after numpy's cos and sin of the beam angles,
+    or all in numpy (None); the same floats either way. The cos and sin of every beam are
+    taken, used or not, so that both engines hand numpy the same array (a SIMD loop may
+    round its tail elements otherwise than its body)."""
     ranges = np.asarray(scan.ranges, dtype=np.float64)
     angles = pose.yaw + scan.angle_min + scan.angle_increment * np.arange(ranges.size)
+    cos, sin = np.cos(angles), np.sin(angles)
     cut = min(model.max_range, scan.range_max)
+    if kernels is not None:
+        no_return_length = min(model.no_return_range, cut) if model.clear_on_no_return else -1.0
+        origin, ends, hit, box = kernels.beam_ends(
+            ranges, cos, sin, pose.x, pose.y, resolution,
+            scan.range_min, scan.range_max, model.max_range, no_return_length, 2.0 * MAX_COORDINATE,
+        )  # fmt: skip
+        return BeamEnds(origin, ends, hit, CellBox(int(box[0]), int(box[1]), int(box[2]), int(box[3])))
     hit = (ranges >= scan.range_min) & (ranges <= scan.range_max) & (ranges <= model.max_range)
     cut_hit = (ranges >= scan.range_min) & (ranges <= scan.range_max) & (ranges > model.max_range)
     no_return = (ranges == np.inf) | ((ranges > scan.range_max) & np.isfinite(ranges))
@@ -127,9 +141,9 @@ def beam_ends(scan: LaserScan, pose: Pose2D, model: SensorModel, resolution: flo
     used = hit | cut_hit | (no_return & model.clear_on_no_return)
     # Beyond MAX_COORDINATE a beam cannot fit any map; capping keeps the cell cast finite.
     length = np.minimum(length[used], 2.0 * MAX_COORDINATE)
-    angles, hit = angles[used], hit[used]
+    hit = hit[used]
     origin = np.array([pose.x, pose.y]) / resolution
-    ends = origin + (length / resolution)[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    ends = origin + (length / resolution)[:, None] * np.stack([cos[used], sin[used]], axis=1)
     cells = np.floor(np.vstack([ends, origin[None, :]])).astype(np.int64)
     lo, hi = cells.min(axis=0), cells.max(axis=0) + 1
     return BeamEnds(origin, ends, hit, CellBox(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))

@@ -105,22 +105,22 @@ def map_figure(
         (panel_w * columns + 0.8, ((panel_w - 0.3) * aspect + 0.5) * len(grid) + 0.25 * text_lines + 0.5)
     )
     axes = figure.subplots(len(grid), columns, sharex=True, sharey=True, squeeze=False)
-    interpolation = "nearest" if panel_w * DPI >= cells_across else "antialiased"
+    block = max(1, math.ceil(cells_across / (panel_w * DPI)))  # map cells per drawn pixel
     bar = scale_bar_length(x1 - x0)
     for row_index, (row, row_labels) in enumerate(zip(grid, labels, strict=True)):
         for column, ax in enumerate(axes[row_index]):
             if column >= len(row):
                 ax.set_visible(False)
                 continue
-            values = row[column]
-            left, bottom, right, top = extent(values.shape, resolution, origin)
+            values, cell, corner = overview(row[column], resolution, origin, (x0, y0, x1, y1), block)
+            left, bottom, right, top = extent(values.shape, cell, corner)
             ax.imshow(
                 occupancy_to_pixels(values, mode),
                 cmap="gray",
                 vmin=0,
                 vmax=255,
                 extent=(left, right, bottom, top),
-                interpolation=interpolation,
+                interpolation="nearest",
             )
             drawn = [ax.plot(path[:, 0], path[:, 1], color=PATH_COLOUR, linewidth=1.0)[0] for path in paths]
             ax.set_xlim(x0, x1)
@@ -140,6 +140,29 @@ def map_figure(
     if title:
         figure.suptitle(title, fontsize=10, wrap=True)
     return figure
+
+
+def overview(
+    values: np.ndarray, resolution: float, origin: tuple[float, float], limits: Limits, block: int
+) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """(values, cell size in m, origin) of a map drawn at one pixel per ``block`` x
+    ``block`` cells: the part within ``limits``, each block the most occupied value in it
+    (occupied over free over unknown, so a one-cell wall stays drawn). ``block`` 1 gives
+    the map itself."""
+    if block == 1:
+        return values, resolution, origin
+    x0, y0, x1, y1 = limits
+    rows, cols = values.shape
+    c0 = max(math.floor((x0 - origin[0]) / resolution), 0)
+    r0 = max(math.floor((y0 - origin[1]) / resolution), 0)
+    c1 = min(math.ceil((x1 - origin[0]) / resolution), cols)
+    r1 = min(math.ceil((y1 - origin[1]) / resolution), rows)
+    height, width = -(-(r1 - r0) // block), -(-(c1 - c0) // block)
+    padded = np.full((height * block, width * block), -1, dtype=values.dtype)
+    padded[: r1 - r0, : c1 - c0] = values[r0:r1, c0:c1]
+    reduced = padded.reshape(height, block, width, block).max(axis=(1, 3))
+    corner = (origin[0] + c0 * resolution, origin[1] + r0 * resolution)
+    return reduced, block * resolution, corner
 
 
 def side_by_side(

@@ -43,19 +43,27 @@ def occupancy_to_pixels(
     """uint8 image (first row = highest y) of OccupancyGrid values.
 
     Trinary images classify any values, trinary (0 / 100 / -1) or percentages (scale
-    output): occupied above occupied_thresh, free below free_thresh, else unknown.
+    output): occupied above occupied_thresh, free below free_thresh, else unknown. int8
+    values (what the maps hold) go through a table of their 256 pixels: one pass.
     """
+    if mode not in ("trinary", "scale"):
+        raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
+    if values.dtype == np.int8:
+        table = _pixels(np.arange(-128, 128, dtype=np.int8), mode, occupied_thresh, free_thresh)
+        return np.take(np.roll(table, -128), values[::-1].view(np.uint8))
+    return np.ascontiguousarray(_pixels(values, mode, occupied_thresh, free_thresh)[::-1])
+
+
+def _pixels(values: np.ndarray, mode: str, occupied_thresh: float, free_thresh: float) -> np.ndarray:
+    """occupancy_to_pixels without the flip, element by element."""
+    pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
     if mode == "trinary":
-        pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
         pixels[(values >= 0) & (values < 100.0 * free_thresh)] = FREE_PIXEL
         pixels[values > 100.0 * occupied_thresh] = OCCUPIED_PIXEL
-    elif mode == "scale":
-        known = values >= 0
-        pixels = np.full(values.shape, UNKNOWN_PIXEL, dtype=np.uint8)
-        pixels[known] = np.rint(255.0 - 2.55 * values[known].astype(np.float64)).astype(np.uint8)
     else:
-        raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
-    return np.ascontiguousarray(pixels[::-1])
+        known = values >= 0
+        pixels[known] = np.rint(255.0 - 2.55 * values[known].astype(np.float64)).astype(np.uint8)
+    return pixels
 
 
 def pixels_to_occupancy(

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..core.mapper import OnlineMapper
-from ..core.scan import LaserScan, mirrored, validate_scan
+from ..core.scan import LaserScan, Pose2D, mirrored, validate_scan
 from ..errors import PoseRejected, Reason, Rejected
 from .messages import (
     TransformSample,
@@ -95,6 +95,9 @@ class ScanPipeline:
         """Called with the traceback text of an unexpected exception while integrating."""
         self.on_integrated: Callable[[StampedScan, Placement], None] | None = None
         """Called with each scan integrated and where it was taken (the live view)."""
+        self.insert: Callable[[LaserScan, Pose2D], object] | None = None
+        """What integrates a placed scan (raising Rejected) if not the mapper's insert_scan:
+        offline, its queue_scan (integrated later, many scans per compiled call)."""
 
     @property
     def source(self) -> PoseSource:
@@ -199,7 +202,7 @@ class ScanPipeline:
             placement = result.placement
             scan = mirrored(result.item.scan) if placement.mirrored else result.item.scan
             try:
-                self.mapper.insert_scan(scan, placement.pose)
+                (self.insert or self.mapper.insert_scan)(scan, placement.pose)
             except Rejected as rejected:
                 self.stats.scans_rejected[rejected.reason] += 1
                 continue

@@ -18,6 +18,8 @@ import pytest
 from mrf_occupancy_ros.bench import core as bench_core
 from mrf_occupancy_ros.bench import main as bench
 from mrf_occupancy_ros.bench import native as bench_native
+from mrf_occupancy_ros.bench import user_path
+from mrf_occupancy_ros.bench.campus import BEAMS, RANGE_MAX, SIZE, campus_scans
 from mrf_occupancy_ros.bench.live import cpu_seconds
 from mrf_occupancy_ros.bench.scans import BUILDING_SIZE, HOKUYO, building, hokuyo_scans
 from mrf_occupancy_ros.core.modes import Engine
@@ -236,3 +238,35 @@ def test_the_c_reference_maps_the_same_scans_into_the_same_raw_classes(workload)
         assert item["raw_class_agreement"] >= 0.995, clearing
         assert item["ours_scans_per_s"] > 0 and item["reference_scans_per_s"] > 0
         assert ("ratio_to_octomap" in item) == (importlib.util.find_spec("octomap") is not None)
+
+
+def test_the_campus_is_big_and_its_beams_long():
+    scans = campus_scans(6)
+    assert len(scans) == 6
+    every = np.concatenate([scan.ranges for scan, _ in scans])
+    returns = every[np.isfinite(every)]
+    assert every.size == 6 * BEAMS and scans[0][0].range_max == RANGE_MAX
+    assert 0.2 < np.mean(np.isinf(every)) < 0.8 and np.median(returns) > 10.0  # long, open views
+    for _, pose in scans:
+        assert 0.0 < pose.x < SIZE and 0.0 < pose.y < SIZE
+
+
+@needs(CREF / "ref_mapper.c")
+def test_the_user_path_item_replays_a_bag_beside_the_c_reference(tmp_path):
+    """mrf_replay in a fresh process maps every scan compiled, into the C reference's raw
+    classes; the item keeps its times, memory and ratios (not asserted: speed)."""
+    binary = bench_native.build_reference(CREF / "ref_mapper.c", tmp_path)
+    item = user_path.measure("campus", campus_scans(5), binary, 1, tmp_path)
+    assert (item["scans"], item["beams"], item["compiled_scans"]) == (5, BEAMS, 5)
+    # Seen by five scans, most cells are seen once: a ray that leaves a lattice corner the
+    # other way in the C mapper's traversal makes a free / unknown difference (99.95 % agree
+    # over the item's 2008 scans).
+    assert item["raw_class_agreement"] >= 0.99 and item["map_cells"] > 10_000_000  # 80 m beams
+    assert item["ratio_to_reference"] > 0 and item["whole_run_to_mapping"] > 1.0
+    assert item["peak_bytes_per_cell"] > 13.0  # the layers at least
+    rows = user_path.table_rows({"campus": item})
+    assert [row[0].split(" (")[0] for row in rows] == [
+        "U. mrf_replay mapping_seconds / C reference",
+        "U. whole run to exit / mapping_seconds",
+        "U. peak memory, bytes per map cell",
+    ]
