@@ -20,6 +20,8 @@ from ..core.conversions import UNKNOWN, validate_thresholds
 from ..errors import MapFileError
 
 OCCUPIED_PIXEL, FREE_PIXEL, UNKNOWN_PIXEL = 0, 254, 205
+PIXEL_CHUNK = 1 << 20
+"""Cells converted to pixels at a time (occupancy_to_pixels' scratch: 8 bytes each)."""
 UNKNOWN_PIXEL_FREE_THRESH = 0.196
 """Largest free_thresh written with a trinary image (ROS 1 map_saver's value): pixel 205
 means occupancy 1 - 205 / 255 = 0.196, so free_thresh 0.25 would load unknown as free."""
@@ -48,10 +50,15 @@ def occupancy_to_pixels(
     """
     if mode not in ("trinary", "scale"):
         raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
-    if values.dtype == np.int8:
-        table = _pixels(np.arange(-128, 128, dtype=np.int8), mode, occupied_thresh, free_thresh)
-        return np.take(np.roll(table, -128), values[::-1].view(np.uint8))
-    return np.ascontiguousarray(_pixels(values, mode, occupied_thresh, free_thresh)[::-1])
+    if values.dtype != np.int8 or values.ndim != 2:
+        return np.ascontiguousarray(_pixels(values, mode, occupied_thresh, free_thresh)[::-1])
+    table = np.roll(_pixels(np.arange(-128, 128, dtype=np.int8), mode, occupied_thresh, free_thresh), -128)
+    pixels = np.empty(values.shape, dtype=np.uint8)
+    flipped = values[::-1].view(np.uint8)
+    step = max(1, PIXEL_CHUNK // max(values.shape[1], 1))  # rows at a time: take's indices are int64
+    for row in range(0, values.shape[0], step):
+        np.take(table, flipped[row : row + step], out=pixels[row : row + step])
+    return pixels
 
 
 def _pixels(values: np.ndarray, mode: str, occupied_thresh: float, free_thresh: float) -> np.ndarray:
@@ -117,8 +124,9 @@ def write_map(
             "would load the unknown cells as free. Occupied and free pixels are unchanged.\n"
         )
         free_thresh = UNKNOWN_PIXEL_FREE_THRESH
-    header = f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii")
-    image_path.write_bytes(header + pixels.tobytes())
+    with image_path.open("wb") as image:  # the pixels' own buffer: no copy of a large map
+        image.write(f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii"))
+        image.write(pixels.data)
     metadata = {
         "image": image_path.name,
         "mode": mode,

@@ -116,6 +116,15 @@ def test_pixel_conversions_are_inverse_for_trinary():
         occupancy_to_pixels(TRINARY, "raw")
 
 
+@pytest.mark.parametrize("mode", ["trinary", "scale"])
+def test_pixels_of_a_map_larger_than_one_chunk_equal_those_of_the_whole(monkeypatch, mode):
+    values = RNG.integers(-128, 128, size=(23, 5), dtype=np.int16).astype(np.int8)
+    whole = occupancy_to_pixels(values, mode)
+    monkeypatch.setattr(map_io, "PIXEL_CHUNK", 12)  # two rows a chunk, the last one short
+    np.testing.assert_array_equal(occupancy_to_pixels(values, mode), whole)
+    np.testing.assert_array_equal(whole, occupancy_to_pixels(values.astype(np.int16), mode))
+
+
 def test_read_map_with_negate_and_a_commented_pgm(tmp_path):
     # negate: p = pixel / 255, so black is free and white occupied.
     (tmp_path / "neg.pgm").write_bytes(
