@@ -32,7 +32,6 @@ import numpy as np
 from ..core import engine
 from ..core.config import MapperConfig
 from ..core.mapper import OnlineMapper
-from ..core.modes import Engine
 from ..core.scan import LaserScan, Pose2D, validate_pose, validate_scan
 from ..evaluation.heldout import HeldOutScan
 from ..evaluation.metrics import ScanView
@@ -252,7 +251,7 @@ class MappingResult:
     timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
     kernel_wait_seconds: float = 0.0
-    """Time spent before mapping waiting for the compiled kernels to load."""
+    """Time the mapping spent blocked on the compiled kernels' load (not in ``seconds``)."""
 
     @property
     def paths(self) -> list[np.ndarray]:
@@ -311,9 +310,7 @@ def _map_bags(
     view: ReplayView | None = None,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
-    waiting = time.perf_counter()
-    if config.engine == Engine.NUMBA:
-        engine.loaded_kernels()  # the rest of a background load: shorter than numpy's mapping
+    waited = engine.waited_seconds  # the mappers place scans while numba loads, then wait for it
     started = time.perf_counter()
     notes: list[str] = []
     frames = sorted({plan.fixed_frame for plan in plans})
@@ -381,9 +378,10 @@ def _map_bags(
         frames = f"the ground truth is in {truth_run.truth_frame}, the maps in {truth_run.plan.fixed_frame}"
         notes.append(f"no metrics: {frames}")
         truth = None
-    seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
+    waited = engine.waited_seconds - waited
+    seconds = time.perf_counter() - started - _outside_mapping(timeline, view) - waited
     result = MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
-    result.kernel_wait_seconds = started - waiting
+    result.kernel_wait_seconds = waited
     return result
 
 

@@ -743,9 +743,12 @@ def apply_scans(
     """apply_cells of the scans walk_scans walked (``index``, ``occupied``, ``starts``), in
     turn. ``grid`` is (grid_x0, grid_y0, grid_width), ``deltas`` (l_occ, l_free) in float32,
     the rest as apply_cells takes them (trinary values only). With ``edge_radius`` > 0 the
-    edge mode's filtered values are refreshed within it of each scan's cells afterwards, as
-    cell_update.apply_cells does (``edge_bounds``: filter_modes.GateThresholds). Returns
-    (observed cells, cells that forgot their past) per scan, (n, 2)."""
+    edge mode's filtered values are refreshed within it of the batch's cells afterwards
+    (``edge_bounds``: filter_modes.GateThresholds): cell_update.apply_cells refreshes them
+    after each scan, but a value depends only on the layers within edge_radius, so a cell's
+    last refresh there, after the last scan near it, reads the layers as the batch leaves
+    them: once per cell over the union gives the same bits. Returns (observed cells, cells
+    that forgot their past) per scan, (n, 2)."""
     grid_x0, grid_y0, grid_width = grid
     l_occ, l_free = deltas
     raw, observed, _, filtered, filtered_known, filtered_values, _ = layers
@@ -761,18 +764,27 @@ def apply_scans(
         geometry = (box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width)
         done[s, 0] = cells.size
         done[s, 1] = apply_cells(cells, delta, geometry, layers, kernel, switches, bounds, origins[s])
-        if edge_radius == 0:
-            continue
-        targets = dilated_cells(cells, width, height, edge_radius)
-        wide = width + 2 * edge_radius
-        shift_x, shift_y = box_x0 - edge_radius - grid_x0, box_y0 - edge_radius - grid_y0
-        for i in range(targets.size):
-            targets[i] = (targets[i] // wide + shift_y) * grid_width + targets[i] % wide + shift_x
-        values = edge_values(targets, raw, filtered, observed, grid_width, kernel, edge_bounds)
-        for i in range(targets.size):
-            cell = np.uint64(targets[i])
-            known = filtered_known[cell]
-            filtered_values[cell] = _trinary(values[i], occupied_above, free_below) if known else -1
+    if edge_radius == 0 or boxes.shape[0] == 0:
+        return done
+    union_x0, union_y0 = boxes[:, 0].min(), boxes[:, 1].min()
+    width, height = boxes[:, 2].max() - union_x0, boxes[:, 3].max() - union_y0
+    seen = np.zeros((width * height + 63) >> 6, dtype=np.uint64)
+    count = 0
+    for s in range(boxes.shape[0]):  # every scan's cells, flat in the batch's box
+        scan_width = boxes[s, 2] - boxes[s, 0]
+        shift_x, shift_y = boxes[s, 0] - union_x0, boxes[s, 1] - union_y0
+        for i in range(starts[s], starts[s + 1]):
+            count += _mark(seen, (index[i] // scan_width + shift_y) * width + index[i] % scan_width + shift_x)
+    targets = dilated_cells(_set_bits(seen, count), width, height, edge_radius)
+    wide = width + 2 * edge_radius
+    shift_x, shift_y = union_x0 - edge_radius - grid_x0, union_y0 - edge_radius - grid_y0
+    for i in range(targets.size):
+        targets[i] = (targets[i] // wide + shift_y) * grid_width + targets[i] % wide + shift_x
+    values = edge_values(targets, raw, filtered, observed, grid_width, kernel, edge_bounds)
+    for i in range(targets.size):
+        cell = np.uint64(targets[i])
+        known = filtered_known[cell]
+        filtered_values[cell] = _trinary(values[i], occupied_above, free_below) if known else -1
     return done
 
 

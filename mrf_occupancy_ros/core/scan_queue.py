@@ -14,7 +14,10 @@ scans one at a time. At most IN_FLIGHT batches are submitted and not yet applied
 Only rules apply_scans implements wholly are queued (``batchable``): trinary values, a
 filter mode of the compiled kernels whose values are written within the kernel radius or
 are the edge mode's, a direct kernel. The grid must not be reallocated while a batch runs:
-the mapper waits for them (``wait``) before it grows the grid.
+the mapper waits for them (``wait``) before it grows the grid. While the kernels load in
+the background the mapper places scans and holds them here (up to HOLD_SCANS), to submit
+them in batches once the kernels are there: reading and placing a bag's first scans then
+overlaps the load.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ BATCH_VISITS = 1 << 22
 make smaller batches)."""
 IN_FLIGHT = 3
 """Batches submitted and not yet applied at most; the caller waits for the oldest beyond."""
+HOLD_SCANS = 4096
+"""Scans placed while the kernels load, at most, before the caller waits for them (a held
+scan keeps only its beam ends: 17 bytes a beam)."""
 
 
 def batchable(rule: UpdateRule, sparse: bool) -> bool:
@@ -53,7 +59,8 @@ class ScanQueue:
 
     def __init__(self) -> None:
         self._beams: list[BeamEnds] = []
-        self._visits = 0
+        self._visits: list[int] = []  # ray cell visits of each queued scan
+        self._queued_visits = 0
         self._running: deque[Future[np.ndarray]] = deque()
         self._applied = (0, 0)  # (scans, forgotten cells) of batches collected since wait()
         self._failure: BaseException | None = None
@@ -69,16 +76,42 @@ class ScanQueue:
 
     def add(self, beams: BeamEnds) -> bool:
         """Queue one placed scan; True when a batch is full (``submit`` it)."""
+        visits = int(np.abs(beams.ends - beams.origin).sum()) + 2 * beams.count
         self._beams.append(beams)
-        self._visits += int(np.abs(beams.ends - beams.origin).sum()) + 2 * beams.count
-        return len(self._beams) >= BATCH_SCANS or self._visits >= BATCH_VISITS
+        self._visits.append(visits)
+        self._queued_visits += visits
+        return len(self._beams) >= BATCH_SCANS or self._queued_visits >= BATCH_VISITS
 
-    def submit(self, grid: GrowingGrid, rule: UpdateRule, model: SensorModel, kernels: ModuleType) -> None:
-        """Start integrating the queued scans into ``grid``'s layers (on the stage threads,
-        or here on a one-core machine), once at most IN_FLIGHT - 1 batches are in flight."""
-        if not self._beams:
-            return
-        beams, self._beams, self._visits = self._beams, [], 0
+    def take(self) -> list[BeamEnds]:
+        """The queued scans not submitted, oldest first, for the caller to integrate itself."""
+        beams, self._beams, self._visits, self._queued_visits = self._beams, [], [], 0
+        return beams
+
+    def submit(self, grid: GrowingGrid, rule: UpdateRule, model: SensorModel, kernels: ModuleType) -> int:
+        """Start integrating the queued scans into ``grid``'s layers, in batches of at most
+        BATCH_SCANS scans and BATCH_VISITS visits (on the stage threads, or here on a
+        one-core machine), each once at most IN_FLIGHT - 1 batches are in flight; how many
+        scans were submitted."""
+        queued = len(self._beams)
+        while self._beams:
+            count, visits = 0, 0
+            while count < min(len(self._beams), BATCH_SCANS) and visits < BATCH_VISITS:
+                visits += self._visits[count]
+                count += 1
+            beams = self._beams[:count]
+            del self._beams[:count], self._visits[:count]
+            self._submit_batch(beams, grid, rule, model, kernels)
+        self._queued_visits = 0
+        return queued
+
+    def _submit_batch(
+        self,
+        beams: list[BeamEnds],
+        grid: GrowingGrid,
+        rule: UpdateRule,
+        model: SensorModel,
+        kernels: ModuleType,
+    ) -> None:
         self._collect(IN_FLIGHT - 1)
         counts = np.array([b.count for b in beams], dtype=np.int64)
         offsets = np.zeros(counts.size + 1, dtype=np.int64)

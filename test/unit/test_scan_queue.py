@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from test_compiled import CONFIGS
 
 from mrf_occupancy_ros.core import compiled, engine, scan_queue
+from mrf_occupancy_ros.core import mapper as mapper_module
+from mrf_occupancy_ros.core.config import FilterConfig
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
@@ -46,6 +48,22 @@ def test_queued_scans_make_the_maps_of_scans_inserted_one_by_one_on_numpy(name):
     assert queued.observed.sum() > 10_000
     if name == "change3":
         assert reference.changed_cells > 0
+
+
+def test_the_edge_modes_values_refreshed_once_per_batch_are_those_refreshed_after_each_scan(monkeypatch):
+    """apply_scans refreshes the edge mode's values over the union of a batch's cells, after
+    it: the same bits as numpy's refresh after every scan, for batches that overlap, with a
+    5 x 5 kernel (radius 3) and change detection forgetting cells."""
+    monkeypatch.setattr(scan_queue, "BATCH_SCANS", 6)
+    config = replace(CHANGE, filter=FilterConfig(size=5, filter_mode="edge"))
+    queued, reference = OnlineMapper(config), OnlineMapper(replace(config, engine=Engine.NUMPY))
+    assert scan_queue.batchable(queued.rule, queued._sparse) and queued.rule.value_radius == 3
+    for scan, pose in hokuyo_like(31, 75, config.sensor.clear_on_no_return):
+        queued.queue_scan(scan, pose)
+        reference.insert_scan(scan, pose)
+    assert_same_maps(queued, reference)
+    assert reference.changed_cells > 0
+    assert (queued.filtered_values == 100).sum() > 10 and (queued.filtered_values == 0).sum() > 10_000
 
 
 def test_a_map_read_between_scans_shows_every_scan_queued_before(monkeypatch):
@@ -89,6 +107,45 @@ def test_the_grid_grows_between_batches_as_it_grows_scan_by_scan(monkeypatch):
     assert all(expected == got for expected, got in outcomes)
     assert sum(got == Reason.MAP_TOO_LARGE for _, got in outcomes) > 5  # the walk leaves max_cells
     assert_same_maps(queued, reference)
+
+
+class BackgroundLoad:
+    """engine's load as a test sets it: loading until ``finish``, then ``kernels``."""
+
+    def __init__(self, monkeypatch, kernels):
+        self.done, self.kernels, self.waits = False, kernels, 0
+        monkeypatch.setattr(engine, "kernels", lambda: self.kernels if self.done else None)
+        monkeypatch.setattr(engine, "loading", lambda: not self.done)
+        monkeypatch.setattr(engine, "loaded_kernels", self.wait)
+
+    def wait(self):
+        self.waits += not self.done
+        self.done = True
+        return self.kernels
+
+
+@pytest.mark.parametrize("loads", [True, False], ids=["kernels_load", "load_fails"])
+def test_scans_placed_while_the_kernels_load_are_held_for_them(monkeypatch, loads):
+    """While numba loads, queue_scan places scans (growing the grid) and holds them, up to
+    HOLD_SCANS; then, or when the maps are read, it waits for the kernels and submits them
+    in batches. If the load fails, the held scans are integrated on numpy. The maps are
+    those of insert_scan either way."""
+    monkeypatch.setattr(scan_queue, "BATCH_SCANS", 4)
+    monkeypatch.setattr(mapper_module, "HOLD_SCANS", 30)
+    config = replace(CONFIGS["edge3"], grow_chunk=16)
+    reference = OnlineMapper(replace(config, engine=Engine.NUMPY))
+    load = BackgroundLoad(monkeypatch, compiled if loads else None)
+    queued = OnlineMapper(config)
+    walk = [(scan, Pose2D(0.4 * k, 0.2 * k, pose.yaw)) for k, (scan, pose) in enumerate(hokuyo_like(45, 60))]
+    held = []
+    for scan, pose in walk:
+        queued.queue_scan(scan, pose)
+        reference.insert_scan(scan, pose)
+        held.append(len(queued._queue))
+    assert max(held) == 29 and load.waits == 1  # the 30th scan waited for the load
+    assert queued._grid.box != OnlineMapper(config)._grid.box  # the grid grew while scans were held
+    assert_same_maps(queued, reference)
+    assert queued.compiled_scans == (len(walk) if loads else 0)
 
 
 def test_one_core_integrates_each_batch_in_the_callers_thread(monkeypatch):
