@@ -32,6 +32,7 @@ import numpy as np
 from ..core import engine
 from ..core.config import MapperConfig
 from ..core.mapper import OnlineMapper
+from ..core.modes import Engine
 from ..core.scan import LaserScan, Pose2D, validate_pose, validate_scan
 from ..evaluation.heldout import HeldOutScan
 from ..evaluation.metrics import ScanView
@@ -251,7 +252,7 @@ class MappingResult:
     timeline_seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
     kernel_wait_seconds: float = 0.0
-    """Time the mapping spent blocked on the compiled kernels' load (not in ``seconds``)."""
+    """Time spent before mapping waiting for the compiled kernels to load."""
 
     @property
     def paths(self) -> list[np.ndarray]:
@@ -310,7 +311,9 @@ def _map_bags(
     view: ReplayView | None = None,
 ) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
-    waited = engine.waited_seconds  # the mappers place scans while numba loads, then wait for it
+    waiting = time.perf_counter()
+    if config.engine == Engine.NUMBA:
+        engine.loaded_kernels()  # the rest of a background load: shorter than numpy's mapping
     started = time.perf_counter()
     notes: list[str] = []
     frames = sorted({plan.fixed_frame for plan in plans})
@@ -378,10 +381,9 @@ def _map_bags(
         frames = f"the ground truth is in {truth_run.truth_frame}, the maps in {truth_run.plan.fixed_frame}"
         notes.append(f"no metrics: {frames}")
         truth = None
-    waited = engine.waited_seconds - waited
-    seconds = time.perf_counter() - started - _outside_mapping(timeline, view) - waited
+    seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
     result = MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
-    result.kernel_wait_seconds = waited
+    result.kernel_wait_seconds = started - waiting
     return result
 
 

@@ -244,9 +244,8 @@ def _bag_entry(run: BagRun) -> dict[str, Any]:
 
 def engine_summary(result: MappingResult) -> dict[str, Any]:
     """Which engine mapped the scans: numba's kernels load in the background while the
-    bags are planned and their first scans placed, and mapping then waits for the rest of
-    their load (``kernel_wait_seconds``, not mapping time): the numpy engine is some forty
-    times slower per scan."""
+    bags are planned, and mapping waits for the rest of their load (``kernel_wait_seconds``,
+    not mapping time): the numpy engine is some forty times slower per scan."""
     mappers = {id(run.mapper): run.mapper for run in result.runs}.values()
     return {
         "compiled_scans": sum(mapper.compiled_scans for mapper in mappers),

@@ -111,9 +111,9 @@ class UpdateRule:
         """Whether compiled.apply_cells implements this rule's filter mode."""
         return self.filter_mode in COMPILED_FILTER_MODES
 
-    def switches_and_bounds(self) -> tuple[tuple[bool, ...], tuple[np.float32, ...]]:
-        """compiled.apply_cells' ``switches`` (the last two change_scans and NEAR_HIT_CELLS)
-        and ``bounds``."""
+    def switches_and_bounds(self) -> tuple[tuple[bool | int, ...], tuple[np.float32, ...]]:
+        """compiled.apply_cells' ``switches`` (change_scans, NEAR_HIT_CELLS and
+        raw_enabled True last) and ``bounds``."""
         clamp_min, clamp_max = self.clamp or (np.float32(0.0), np.float32(0.0))
         gate = self.gate
         switches = (
@@ -123,6 +123,7 @@ class UpdateRule:
             self.filter_mode == FilterMode.GATED,
             self.change_scans,
             NEAR_HIT_CELLS,
+            True,
         )
         bounds = (
             clamp_min, clamp_max, gate.occupied_above, self.free_below,

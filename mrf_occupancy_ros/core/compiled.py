@@ -287,7 +287,9 @@ def apply_cells(
     The arguments as cell_update.UpdateRule and apply_cells pack them: ``geometry`` the
     scan box and the grid in cells (box_x0, box_y0, width, height, grid_x0, grid_y0,
     grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
-    ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells);
+    ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells,
+    raw_enabled: False leaves L, observed and the raw values alone and filters D itself,
+    which is what is applied to L without clamping or change detection);
     ``bounds`` the float32 log-odds (clamp_min, clamp_max, occupied_above, free_below,
     confident_above, seen_free_below, kept_floor, settled_free); ``origin`` the laser's position in
     global cells (float64, empty if not known).
@@ -299,7 +301,7 @@ def apply_cells(
     union of the slots' bitmaps, taken run by run."""
     box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width = geometry
     raw, observed, raw_values, filtered, filtered_known, filtered_values, contradictions = layers
-    filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells = switches
+    filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells, raw_enabled = switches
     forgotten = 0
     hits = index[delta > 0] if change_scans > 0 else index[:0]  # ascending, as index
     (
@@ -335,36 +337,34 @@ def apply_cells(
             run_low, run_high = -2, -2  # the current run of consecutive source columns
             for i in range(np.uint64(starts[entering]), np.uint64(starts[entering + 1])):
                 cell = np.uint64(index[i] + to_grid)
-                old = raw[cell]
-                update = delta[i]
-                forget = False
-                count = 0
-                if change_scans > 0:  # cell_update.changed_sum
-                    beside = False
-                    if update < 0 and (old > 0 or contradictions[cell] > 0):
-                        beside = _near_hit(hits, index[i], width, height, near_hit_cells)
-                    if (old > 0 and update < 0 and not beside) or (
-                        old < 0 and update > 0 and not in_front[i]
-                    ):
-                        count = contradictions[cell] + 1
-                        forget = count >= change_scans
-                    elif beside and old < settled_free:
-                        count = contradictions[cell]
-                    contradictions[cell] = 0 if forget else count
-                    if forget:
-                        forgotten += 1
-                new = np.float32(change_scans) * update if forget else old + update
-                if clamp:
-                    new = min(max(new, clamp_min), clamp_max)
-                    applied = new - old
-                elif forget:
-                    applied = new - old
-                else:
-                    applied = update
-                raw[cell] = new
-                observed[cell] = True
-                if trinary:
-                    raw_values[cell] = _trinary(new, occupied_above, free_below)
+                update = applied = delta[i]
+                if raw_enabled:
+                    old = raw[cell]
+                    forget = False
+                    count = 0
+                    if change_scans > 0:  # cell_update.changed_sum
+                        beside = False
+                        if update < 0 and (old > 0 or contradictions[cell] > 0):
+                            beside = _near_hit(hits, index[i], width, height, near_hit_cells)
+                        if (old > 0 and update < 0 and not beside) or (
+                            old < 0 and update > 0 and not in_front[i]
+                        ):
+                            count = contradictions[cell] + 1
+                            forget = count >= change_scans
+                        elif beside and old < settled_free:
+                            count = contradictions[cell]
+                        contradictions[cell] = 0 if forget else count
+                        if forget:
+                            forgotten += 1
+                    new = np.float32(change_scans) * update if forget else old + update
+                    if clamp:
+                        new = min(max(new, clamp_min), clamp_max)
+                    if clamp or forget:
+                        applied = new - old
+                    raw[cell] = new
+                    observed[cell] = True
+                    if trinary:
+                        raw_values[cell] = _trinary(new, occupied_above, free_below)
                 if not filter_enabled:
                     continue
                 x = index[i] - entering * width
@@ -803,7 +803,7 @@ def warm_up() -> None:
     layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy(), counts)
     bounds = (-one, one, one, -one, one, -one, one, -one)
     apply_cells(
-        index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1), bounds,
+        index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1, True), bounds,
         np.array([0.5, 0.5]),
     )  # fmt: skip
     dilated = dilated_cells(index, 3, 2, 1)
@@ -815,7 +815,7 @@ def warm_up() -> None:
     origins, boxes = origin.reshape(1, 2), box.reshape(1, 4)
     walked = walk_scans(origins, ends, hit, np.array([0, ends.shape[0]]), boxes)
     apply_scans(
-        *walked, boxes, origins, (-1, -1, 5), layers, kernel, (True, False, True, False, 0, 1), bounds,
+        *walked, boxes, origins, (-1, -1, 5), layers, kernel, (True, False, True, False, 0, 1, True), bounds,
         (one, -one), 1, (one, one, -one, one, one),
     )  # fmt: skip
     bitmaps = [np.zeros(1, dtype=np.uint64) for _ in range(4)]

@@ -7,10 +7,9 @@ install: ten seconds or more), only when asked for. ``kernels()`` loads them in 
 caller's thread, for a library user or a test that wants the compiled path from the
 first scan. A process that must answer at once (the node) calls ``load_in_background()``
 first: its mappers start on the numpy engine and take the kernels for the next scan once
-they are ready. A replay starts the load in the background too and plans its bags meanwhile;
-its mappers place the first scans while the rest loads and hold them for the kernels
-(``loading``, ``loaded_kernels``; scan_queue): offline nothing is gained by mapping at
-numpy speed. Without numba (or with NUMBA_DISABLE_JIT)
+they are ready. A replay starts the load in the background too, plans its bags meanwhile
+and waits for the rest (``loaded_kernels``): offline nothing is gained by mapping at numpy
+speed. Without numba (or with NUMBA_DISABLE_JIT)
 there are no kernels and the numpy engine does everything.
 """
 
@@ -33,8 +32,6 @@ load_seconds: float | None = None
 """How long loading (or compiling) the kernels took, once they are loaded."""
 load_error: str | None = None
 """Why a background load failed (the numpy engine then does everything)."""
-waited_seconds = 0.0
-"""How long callers of loaded_kernels have been blocked, in all, waiting for a background load."""
 
 
 def _load(background: bool = False) -> None:
@@ -75,20 +72,11 @@ def kernels() -> ModuleType | None:
 def loaded_kernels() -> ModuleType | None:
     """The compiled kernels once loaded: the end of a background load waited for, or
     loaded now in this thread if none was started."""
-    global waited_seconds
     with _lock:
         started = _loader is not None
-    if started and not _loaded.is_set():
-        waiting = time.perf_counter()
+    if started:
         _loaded.wait()
-        waited_seconds += time.perf_counter() - waiting
     return kernels()
-
-
-def loading() -> bool:
-    """Whether a background load has started and not ended."""
-    with _lock:
-        return _loader is not None and not _loaded.is_set()
 
 
 def ready() -> bool:

@@ -47,7 +47,7 @@ from .filtering import DIRECT_MAX_TAPS
 from .grid import CellBox, GrowingGrid, Layer
 from .modes import Engine
 from .scan import LaserScan, Pose2D, validate_pose, validate_scan
-from .scan_queue import HOLD_SCANS, ScanQueue, batchable
+from .scan_queue import ScanQueue, batchable
 from .sensor_model import ScanCells, ScanUpdate, beam_ends, scan_cells
 
 LAYERS = {
@@ -180,16 +180,14 @@ class OnlineMapper:
         now and then (offline replay); reading any layer, ``grid`` or a map first
         integrates every queued scan. Raises as insert_scan does, at once, queueing nothing. Without
         the compiled kernels, or with a rule they do not implement wholly, the scan is
-        integrated at once. While the kernels load in the background (engine.loading), up
-        to HOLD_SCANS scans are placed and held for them."""
+        integrated at once."""
         kernels = self._kernels()
-        holding = kernels is None and self.config.engine == Engine.NUMBA and engine.loading()
-        if (kernels is None and not holding) or not batchable(self.rule, self._sparse):
+        if kernels is None or not batchable(self.rule, self._sparse):
             self.insert_scan(scan, laser_pose)
             return
         validate_scan(scan)
         validate_pose(laser_pose)
-        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution, kernels)  # same floats held
+        beams = beam_ends(scan, laser_pose, self.config.sensor, self.resolution, kernels)
         if beams.count == 0:
             return
         grid, needed = self._grid, beams.box.dilated(self.margin)
@@ -198,31 +196,19 @@ class OnlineMapper:
         except MapCapacityError as error:
             raise ScanRejected(Reason.MAP_TOO_LARGE, str(error)) from None
         if growth is not None:
-            self._settle()  # no batch may run on the layers growing replaces (held scans are in global cells)
+            self.flush()  # no batch may run on the layers growing replaces
             grid.ensure(needed)
-        if self._queue.add(beams) and (not holding or len(self._queue) >= HOLD_SCANS):
-            self._submit()
+        self.compiled_scans += 1
+        if self._queue.add(beams):
+            self._queue.submit(grid, self.rule, self.config.sensor, kernels)
 
     def flush(self) -> None:
         """Integrate every queued scan (queue_scan) and wait until they are in the maps."""
         if self._queue.idle:
             return
-        self._submit()
-        self._settle()
-
-    def _submit(self) -> None:
-        """Hand the queued scans to the engine's worker threads once the kernels are loaded;
-        if their background load failed, integrate them here on the numpy engine."""
-        kernels = engine.loaded_kernels()
-        if kernels is None:  # nothing was submitted without the kernels: no batch runs
-            held = self._queue.take()
-            for beams in held:
-                self._apply_cells(scan_cells(beams, self.config.sensor), None)
-            return
-        self.compiled_scans += self._queue.submit(self._grid, self.rule, self.config.sensor, kernels)
-
-    def _settle(self) -> None:
-        """Wait for the batches submitted; count what they integrated."""
+        kernels = engine.kernels()
+        assert kernels is not None  # scans are queued only with the kernels loaded
+        self._queue.submit(self._grid, self.rule, self.config.sensor, kernels)
         scans, forgotten = self._queue.wait()
         self.revision += scans
         self.changed_cells += forgotten

@@ -9,19 +9,20 @@ worker threads of the engine (engine.stage): "walk" finds every scan's cells
 (compiled.apply_scans), both with the GIL released, while the caller goes on decoding the
 next messages. Each stage runs its batches in the order they were submitted and a batch is
 applied only after the one before it, so the maps are bit for bit those of inserting the
-scans one at a time. At most IN_FLIGHT batches are submitted and not yet applied.
+scans one at a time. At most IN_FLIGHT batches are submitted and not yet applied. Where F
+reads nothing of L (``split``) and the walks are short against the applying (SPLIT_BELOW:
+long beams over a big map), the walker also adds a batch's D to L, beside the applier
+filtering the batch before it, so that both threads are about equally busy.
 
 Only rules apply_scans implements wholly are queued (``batchable``): trinary values, a
 filter mode of the compiled kernels whose values are written within the kernel radius or
 are the edge mode's, a direct kernel. The grid must not be reallocated while a batch runs:
-the mapper waits for them (``wait``) before it grows the grid. While the kernels load in
-the background the mapper places scans and holds them here (up to HOLD_SCANS), to submit
-them in batches once the kernels are there: reading and placing a bag's first scans then
-overlaps the load.
+the mapper waits for them (``wait``) before it grows the grid.
 """
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from concurrent.futures import Future
 from types import ModuleType
@@ -40,11 +41,26 @@ enough that the stages start soon after the caller queues them."""
 BATCH_VISITS = 1 << 22
 """Ray cell visits per batch at most (9 bytes each while walked: long beams of a big map
 make smaller batches)."""
+SPLIT_BELOW = 0.6
+"""A batch's L is added by the walker, beside the applier filtering the batch before it
+(``split`` rules), while the last batch walked in less than this share of its applying
+time: adding L is a third to two fifths of applying, so both threads are then about as
+busy; with longer walks the walker would hold the applier up."""
+Walked = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""compiled.walk_scans' cells of a batch: (index, occupied, starts)."""
 IN_FLIGHT = 3
 """Batches submitted and not yet applied at most; the caller waits for the oldest beyond."""
-HOLD_SCANS = 4096
-"""Scans placed while the kernels load, at most, before the caller waits for them (a held
-scan keeps only its beam ends: 17 bytes a beam)."""
+
+
+def split(rule: UpdateRule) -> bool:
+    """Whether a batch's L and F may be updated on two threads at once: F += v_n (*) D reads
+    nothing of L (no clamping, no change detection) and the values of F read F only."""
+    return (
+        rule.filter_enabled
+        and rule.filter_mode == FilterMode.LINEAR
+        and rule.clamp is None
+        and not rule.change_scans
+    )
 
 
 def batchable(rule: UpdateRule, sparse: bool) -> bool:
@@ -59,11 +75,12 @@ class ScanQueue:
 
     def __init__(self) -> None:
         self._beams: list[BeamEnds] = []
-        self._visits: list[int] = []  # ray cell visits of each queued scan
-        self._queued_visits = 0
+        self._visits = 0
         self._running: deque[Future[np.ndarray]] = deque()
         self._applied = (0, 0)  # (scans, forgotten cells) of batches collected since wait()
         self._failure: BaseException | None = None
+        self._stage_seconds = (0.0, 0.0)  # CPU seconds of the last batch applied: walking, applying
+        self._last_unsplit: Future[np.ndarray] | None = None  # the last batch submitted, if not split
 
     def __len__(self) -> int:
         """Scans placed and not yet submitted."""
@@ -76,42 +93,16 @@ class ScanQueue:
 
     def add(self, beams: BeamEnds) -> bool:
         """Queue one placed scan; True when a batch is full (``submit`` it)."""
-        visits = int(np.abs(beams.ends - beams.origin).sum()) + 2 * beams.count
         self._beams.append(beams)
-        self._visits.append(visits)
-        self._queued_visits += visits
-        return len(self._beams) >= BATCH_SCANS or self._queued_visits >= BATCH_VISITS
+        self._visits += int(np.abs(beams.ends - beams.origin).sum()) + 2 * beams.count
+        return len(self._beams) >= BATCH_SCANS or self._visits >= BATCH_VISITS
 
-    def take(self) -> list[BeamEnds]:
-        """The queued scans not submitted, oldest first, for the caller to integrate itself."""
-        beams, self._beams, self._visits, self._queued_visits = self._beams, [], [], 0
-        return beams
-
-    def submit(self, grid: GrowingGrid, rule: UpdateRule, model: SensorModel, kernels: ModuleType) -> int:
-        """Start integrating the queued scans into ``grid``'s layers, in batches of at most
-        BATCH_SCANS scans and BATCH_VISITS visits (on the stage threads, or here on a
-        one-core machine), each once at most IN_FLIGHT - 1 batches are in flight; how many
-        scans were submitted."""
-        queued = len(self._beams)
-        while self._beams:
-            count, visits = 0, 0
-            while count < min(len(self._beams), BATCH_SCANS) and visits < BATCH_VISITS:
-                visits += self._visits[count]
-                count += 1
-            beams = self._beams[:count]
-            del self._beams[:count], self._visits[:count]
-            self._submit_batch(beams, grid, rule, model, kernels)
-        self._queued_visits = 0
-        return queued
-
-    def _submit_batch(
-        self,
-        beams: list[BeamEnds],
-        grid: GrowingGrid,
-        rule: UpdateRule,
-        model: SensorModel,
-        kernels: ModuleType,
-    ) -> None:
+    def submit(self, grid: GrowingGrid, rule: UpdateRule, model: SensorModel, kernels: ModuleType) -> None:
+        """Start integrating the queued scans into ``grid``'s layers (on the stage threads,
+        or here on a one-core machine), once at most IN_FLIGHT - 1 batches are in flight."""
+        if not self._beams:
+            return
+        beams, self._beams, self._visits = self._beams, [], 0
         self._collect(IN_FLIGHT - 1)
         counts = np.array([b.count for b in beams], dtype=np.int64)
         offsets = np.zeros(counts.size + 1, dtype=np.int64)
@@ -125,24 +116,52 @@ class ScanQueue:
         switches, bounds = rule.switches_and_bounds()
         edge = rule.filter_enabled and rule.filter_mode == FilterMode.EDGE
         walk_arguments = (origins, ends, hit, offsets, boxes)
-        apply_arguments = (
-            boxes, origins, (box.x0, box.y0, box.x1 - box.x0), layers, rule.kernel, switches, bounds,
-            (np.float32(model.l_occ), np.float32(model.l_free)), rule.value_radius if edge else 0,
-            tuple(rule.gate),
-        )  # fmt: skip
+
+        def apply(walked: Walked, switched: tuple[bool | int, ...] = switches) -> np.ndarray:
+            return kernels.apply_scans(
+                *walked, boxes, origins, (box.x0, box.y0, box.x1 - box.x0), layers, rule.kernel, switched,
+                bounds, (np.float32(model.l_occ), np.float32(model.l_free)), rule.value_radius if edge else 0,
+                tuple(rule.gate),
+            )  # fmt: skip
+
         walker, applier = engine.stage("walk"), engine.stage("apply")
         if walker is None or applier is None:
             done: Future[np.ndarray] = Future()
-            done.set_result(kernels.apply_scans(*kernels.walk_scans(*walk_arguments), *apply_arguments))
+            done.set_result(apply(kernels.walk_scans(*walk_arguments)))
             self._running.append(done)
             return
-        walked = walker.submit(kernels.walk_scans, *walk_arguments)
-        self._running.append(applier.submit(lambda: kernels.apply_scans(*walked.result(), *apply_arguments)))
+        walk_seconds, apply_seconds = self._stage_seconds
+        splitting = split(rule) and walk_seconds < SPLIT_BELOW * apply_seconds
+        before = self._last_unsplit if splitting else None  # its L must be added before this one's
+        seconds = [0.0, 0.0]  # this batch's CPU seconds walking and applying, on the workers
+
+        def walk() -> Walked:  # and, split, add D to L: the applier then filters D alone
+            started = time.thread_time()
+            cells = kernels.walk_scans(*walk_arguments)
+            seconds[0] = time.thread_time() - started
+            if splitting:
+                if before is not None:
+                    before.result()
+                apply(cells, (False, *switches[1:]))  # filter_enabled off
+                seconds[1] = time.thread_time() - started - seconds[0]
+            return cells
+
+        def walked_and_applied() -> np.ndarray:
+            cells = walked.result()
+            started = time.thread_time()
+            done = apply(cells, (*switches[:-1], False) if splitting else switches)  # raw_enabled off
+            self._stage_seconds = (seconds[0], seconds[1] + time.thread_time() - started)
+            return done
+
+        walked = walker.submit(walk)
+        self._running.append(applier.submit(walked_and_applied))
+        self._last_unsplit = None if splitting else self._running[-1]
 
     def wait(self) -> tuple[int, int]:
         """Wait for every submitted batch; (scans they integrated, cells that forgot their
         past) since the last wait. A batch's exception is raised here, once all have ended."""
         self._collect(0)
+        self._last_unsplit = None  # applied: nothing left to wait for (and a queue that copies)
         (scans, forgotten), self._applied = self._applied, (0, 0)
         failure, self._failure = self._failure, None
         if failure is not None:

@@ -3,6 +3,7 @@ them one at a time, whatever the rule, the batch boundaries, the grid's growth a
 machine's cores; the compiled beam ends are numpy's."""
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -12,7 +13,6 @@ from hypothesis import strategies as st
 from test_compiled import CONFIGS
 
 from mrf_occupancy_ros.core import compiled, engine, scan_queue
-from mrf_occupancy_ros.core import mapper as mapper_module
 from mrf_occupancy_ros.core.config import FilterConfig
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
@@ -66,6 +66,33 @@ def test_the_edge_modes_values_refreshed_once_per_batch_are_those_refreshed_afte
     assert (queued.filtered_values == 100).sum() > 10 and (queued.filtered_values == 0).sum() > 10_000
 
 
+@pytest.mark.parametrize("pattern", ["never", "always", "alternating"])
+def test_batches_split_between_the_workers_or_not_make_the_same_maps(monkeypatch, pattern):
+    """With a split rule the walker may add a batch's D to L beside the applier filtering the
+    batch before: chosen batch by batch (SPLIT_BELOW), each way and switching back and forth,
+    L and F get every scan's update in scan order."""
+    monkeypatch.setattr(scan_queue, "BATCH_SCANS", 3)
+    monkeypatch.setattr(scan_queue, "SPLIT_BELOW", 0.0 if pattern == "never" else 1e9)
+    if pattern == "alternating":
+        turns = iter(range(1000))
+        monkeypatch.setattr(scan_queue, "split", lambda rule: next(turns) % 2 == 0)
+        apply_scans = compiled.apply_scans
+
+        def slow_unsplit(*arguments):  # the walker would add the next batch's L first
+            if all(arguments[8][::6]):  # filter_enabled and raw_enabled
+                time.sleep(0.02)
+            return apply_scans(*arguments)
+
+        monkeypatch.setattr(compiled, "apply_scans", slow_unsplit)
+    config = CONFIGS["paper3"]
+    queued, reference = OnlineMapper(config), OnlineMapper(replace(config, engine=Engine.NUMPY))
+    assert scan_queue.split(queued.rule) or pattern == "alternating"
+    for scan, pose in hokuyo_like(40, 120):
+        queued.queue_scan(scan, pose)
+        reference.insert_scan(scan, pose)
+    assert_same_maps(queued, reference)
+
+
 def test_a_map_read_between_scans_shows_every_scan_queued_before(monkeypatch):
     """Reading a layer integrates the queue; a rule changed between scans applies from the
     next scan on, as with insert_scan."""
@@ -107,45 +134,6 @@ def test_the_grid_grows_between_batches_as_it_grows_scan_by_scan(monkeypatch):
     assert all(expected == got for expected, got in outcomes)
     assert sum(got == Reason.MAP_TOO_LARGE for _, got in outcomes) > 5  # the walk leaves max_cells
     assert_same_maps(queued, reference)
-
-
-class BackgroundLoad:
-    """engine's load as a test sets it: loading until ``finish``, then ``kernels``."""
-
-    def __init__(self, monkeypatch, kernels):
-        self.done, self.kernels, self.waits = False, kernels, 0
-        monkeypatch.setattr(engine, "kernels", lambda: self.kernels if self.done else None)
-        monkeypatch.setattr(engine, "loading", lambda: not self.done)
-        monkeypatch.setattr(engine, "loaded_kernels", self.wait)
-
-    def wait(self):
-        self.waits += not self.done
-        self.done = True
-        return self.kernels
-
-
-@pytest.mark.parametrize("loads", [True, False], ids=["kernels_load", "load_fails"])
-def test_scans_placed_while_the_kernels_load_are_held_for_them(monkeypatch, loads):
-    """While numba loads, queue_scan places scans (growing the grid) and holds them, up to
-    HOLD_SCANS; then, or when the maps are read, it waits for the kernels and submits them
-    in batches. If the load fails, the held scans are integrated on numpy. The maps are
-    those of insert_scan either way."""
-    monkeypatch.setattr(scan_queue, "BATCH_SCANS", 4)
-    monkeypatch.setattr(mapper_module, "HOLD_SCANS", 30)
-    config = replace(CONFIGS["edge3"], grow_chunk=16)
-    reference = OnlineMapper(replace(config, engine=Engine.NUMPY))
-    load = BackgroundLoad(monkeypatch, compiled if loads else None)
-    queued = OnlineMapper(config)
-    walk = [(scan, Pose2D(0.4 * k, 0.2 * k, pose.yaw)) for k, (scan, pose) in enumerate(hokuyo_like(45, 60))]
-    held = []
-    for scan, pose in walk:
-        queued.queue_scan(scan, pose)
-        reference.insert_scan(scan, pose)
-        held.append(len(queued._queue))
-    assert max(held) == 29 and load.waits == 1  # the 30th scan waited for the load
-    assert queued._grid.box != OnlineMapper(config)._grid.box  # the grid grew while scans were held
-    assert_same_maps(queued, reference)
-    assert queued.compiled_scans == (len(walk) if loads else 0)
 
 
 def test_one_core_integrates_each_batch_in_the_callers_thread(monkeypatch):
