@@ -92,17 +92,19 @@ class GrowingGrid:
         """Array (row, col) slices of a box inside the grid."""
         return box_slices(self.box, box)
 
-    def growth_for(self, box: CellBox) -> CellBox | None:
-        """The window the grid would grow to for ``box`` (None if it already fits).
+    def growth_for(self, box: CellBox, window: CellBox | None = None) -> CellBox | None:
+        """The window the grid would grow to for ``box`` (None if it already fits), from its
+        window or from ``window`` (one it is due to grow to).
 
         Raises MapCapacityError, allocating nothing, if no window within max_cells holds it.
         """
-        if self.box.cells and self.box.contains(box):
+        window = self.box if window is None else window
+        if window.cells and window.contains(box):
             return None
-        needed = box if not self.box.cells else self.box.union(box)
+        needed = box if not window.cells else window.union(box)
         if needed.cells > self.max_cells:
             raise MapCapacityError(f"map would need {needed.cells} cells (max_cells is {self.max_cells})")
-        generous = self._padded(needed)
+        generous = self._padded(needed, window)
         return generous if generous.cells <= self.max_cells else needed
 
     def ensure(self, box: CellBox) -> bool:
@@ -110,7 +112,7 @@ class GrowingGrid:
         target = self.growth_for(box)
         if target is None:
             return False
-        self._reallocate(target)
+        self.grow_to(target)
         return True
 
     def clear(self) -> None:
@@ -118,10 +120,9 @@ class GrowingGrid:
         for name, spec in self._layer_specs.items():
             self.layers[name].fill(spec.fill)
 
-    def _padded(self, needed: CellBox) -> CellBox:
-        """Needed box widened to chunk-aligned bounds, plus a quarter of the old size on
-        each side that grows, so a robot driving away causes O(log) reallocations."""
-        old = self.box
+    def _padded(self, needed: CellBox, old: CellBox) -> CellBox:
+        """Needed box widened to chunk-aligned bounds, plus a quarter of the old window's
+        size on each side that grows, so a robot driving away causes O(log) reallocations."""
         grow_x = max(self.chunk, (old.x1 - old.x0) // 4)
         grow_y = max(self.chunk, (old.y1 - old.y0) // 4)
         x0 = needed.x0 - (grow_x if old.cells and needed.x0 < old.x0 else 0)
@@ -131,14 +132,14 @@ class GrowingGrid:
         c = self.chunk
         return CellBox((x0 // c) * c, (y0 // c) * c, -((-x1) // c) * c, -((-y1) // c) * c)
 
-    def _reallocate(self, target: CellBox) -> None:
-        rows, cols = target.y1 - target.y0, target.x1 - target.x0
-        old_box = self.box
+    def grow_to(self, target: CellBox) -> None:
+        """Move the layers into ``target`` (a window holding the grid's, from growth_for),
+        one at a time, so that only one old layer is held beside the new ones."""
+        rows, cols = box_slices(target, self.box)
         for name, spec in self._layer_specs.items():
-            new = _filled((rows, cols), spec)
-            if old_box.cells:
-                r0, c0 = old_box.y0 - target.y0, old_box.x0 - target.x0
-                new[r0 : r0 + self.shape[0], c0 : c0 + self.shape[1]] = self.layers[name]
+            new = _filled((target.y1 - target.y0, target.x1 - target.x0), spec)
+            if self.box.cells:
+                new[rows, cols] = self.layers[name]
             self.layers[name] = new
         self.box = target
 

@@ -192,12 +192,11 @@ class OnlineMapper:
             return
         grid, needed = self._grid, beams.box.dilated(self.margin)
         try:
-            growth = grid.growth_for(needed)
+            growth = grid.growth_for(needed, self._queue.window)
         except MapCapacityError as error:
             raise ScanRejected(Reason.MAP_TOO_LARGE, str(error)) from None
-        if growth is not None:
-            self.flush()  # no batch may run on the layers growing replaces
-            grid.ensure(needed)
+        if growth is not None:  # after the batches submitted, before those to come
+            self._queue.grow(grid, growth)
         self.compiled_scans += 1
         if self._queue.add(beams):
             self._queue.submit(grid, self.rule, self.config.sensor, kernels)

@@ -17,7 +17,8 @@ filtering the batch before it, so that both threads are about equally busy.
 Only rules apply_scans implements wholly are queued (``batchable``): trinary values, a
 filter mode of the compiled kernels whose values are written within the kernel radius or
 are the edge mode's, a direct kernel. The grid must not be reallocated while a batch runs:
-the mapper waits for them (``wait``) before it grows the grid.
+the mapper queues a growth of the grid instead (``grow``): the applier runs it after the
+batches before it, and the batches after it read the layers when they run.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 
 from . import engine
 from .cell_update import FLAT_LAYERS, UpdateRule
-from .grid import GrowingGrid
+from .grid import CellBox, GrowingGrid
 from .modes import FilterMode, OutputMode
 from .sensor_model import BeamEnds, SensorModel
 
@@ -46,6 +47,8 @@ SPLIT_BELOW = 0.6
 (``split`` rules), while the last batch walked in less than this share of its applying
 time: adding L is a third to two fifths of applying, so both threads are then about as
 busy; with longer walks the walker would hold the applier up."""
+NO_SCANS = np.zeros((0, 2), dtype=np.int64)
+"""What a growth of the grid integrated: (observed cells, forgotten cells) of no scan."""
 Walked = tuple[np.ndarray, np.ndarray, np.ndarray]
 """compiled.walk_scans' cells of a batch: (index, occupied, starts)."""
 IN_FLIGHT = 3
@@ -80,7 +83,8 @@ class ScanQueue:
         self._applied = (0, 0)  # (scans, forgotten cells) of batches collected since wait()
         self._failure: BaseException | None = None
         self._stage_seconds = (0.0, 0.0)  # CPU seconds of the last batch applied: walking, applying
-        self._last_unsplit: Future[np.ndarray] | None = None  # the last batch submitted, if not split
+        self._last_writer: Future[np.ndarray] | None = None  # the applier's last change of L or the grid
+        self._window: CellBox | None = None  # the grid's window once the growth queued is done
 
     def __len__(self) -> int:
         """Scans placed and not yet submitted."""
@@ -97,6 +101,23 @@ class ScanQueue:
         self._visits += int(np.abs(beams.ends - beams.origin).sum()) + 2 * beams.count
         return len(self._beams) >= BATCH_SCANS or self._visits >= BATCH_VISITS
 
+    @property
+    def window(self) -> CellBox | None:
+        """The window the grid has once every growth queued is done (None: none queued)."""
+        return self._window
+
+    def grow(self, grid: GrowingGrid, target: CellBox) -> None:
+        """Grow ``grid`` to ``target`` (growth_for's) once the batches submitted are applied,
+        on the applier, in turn with them: the caller goes on placing scans meanwhile, and
+        the batches submitted after it find the layers grown."""
+        applier = engine.stage("apply") if engine.stage("walk") is not None else None
+        if applier is None:  # one core: every batch submitted has been applied already
+            grid.grow_to(target)
+            return
+        self._window = target
+        self._running.append(applier.submit(lambda: (grid.grow_to(target), NO_SCANS)[1]))
+        self._last_writer = self._running[-1]
+
     def submit(self, grid: GrowingGrid, rule: UpdateRule, model: SensorModel, kernels: ModuleType) -> None:
         """Start integrating the queued scans into ``grid``'s layers (on the stage threads,
         or here on a one-core machine), once at most IN_FLIGHT - 1 batches are in flight."""
@@ -111,13 +132,13 @@ class ScanQueue:
         ends = np.concatenate([b.ends for b in beams])
         hit = np.concatenate([b.hit for b in beams])
         boxes = np.array([(b.box.x0, b.box.y0, b.box.x1, b.box.y1) for b in beams], dtype=np.int64)
-        box = grid.box
-        layers = tuple(grid.layers[name].reshape(-1) for name in FLAT_LAYERS)
         switches, bounds = rule.switches_and_bounds()
         edge = rule.filter_enabled and rule.filter_mode == FilterMode.EDGE
         walk_arguments = (origins, ends, hit, offsets, boxes)
 
         def apply(walked: Walked, switched: tuple[bool | int, ...] = switches) -> np.ndarray:
+            box = grid.box  # as the growths queued before this batch left it
+            layers = tuple(grid.layers[name].reshape(-1) for name in FLAT_LAYERS)
             return kernels.apply_scans(
                 *walked, boxes, origins, (box.x0, box.y0, box.x1 - box.x0), layers, rule.kernel, switched,
                 bounds, (np.float32(model.l_occ), np.float32(model.l_free)), rule.value_radius if edge else 0,
@@ -132,7 +153,7 @@ class ScanQueue:
             return
         walk_seconds, apply_seconds = self._stage_seconds
         splitting = split(rule) and walk_seconds < SPLIT_BELOW * apply_seconds
-        before = self._last_unsplit if splitting else None  # its L must be added before this one's
+        before = self._last_writer if splitting else None  # it changes L before this batch may
         seconds = [0.0, 0.0]  # this batch's CPU seconds walking and applying, on the workers
 
         def walk() -> Walked:  # and, split, add D to L: the applier then filters D alone
@@ -155,13 +176,14 @@ class ScanQueue:
 
         walked = walker.submit(walk)
         self._running.append(applier.submit(walked_and_applied))
-        self._last_unsplit = None if splitting else self._running[-1]
+        if not splitting:
+            self._last_writer = self._running[-1]
 
     def wait(self) -> tuple[int, int]:
         """Wait for every submitted batch; (scans they integrated, cells that forgot their
         past) since the last wait. A batch's exception is raised here, once all have ended."""
         self._collect(0)
-        self._last_unsplit = None  # applied: nothing left to wait for (and a queue that copies)
+        self._last_writer, self._window = None, None  # all done (and a queue that copies)
         (scans, forgotten), self._applied = self._applied, (0, 0)
         failure, self._failure = self._failure, None
         if failure is not None:

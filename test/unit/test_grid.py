@@ -119,6 +119,21 @@ def test_growth_keeps_every_cell_value_at_its_world_position(far):
         assert (grid[name][outside] == spec.fill).all()
 
 
+def test_growth_for_a_window_the_grid_is_due_to_grow_to_pads_that_window():
+    """growth_for from a window the grid will have once queued growth is done (scan_queue),
+    not from the grid's own."""
+    due, grown = (GrowingGrid(RESOLUTION, LAYERS, max_cells=1_000_000, chunk=16) for _ in range(2))
+    for grid in (due, grown):
+        grid.ensure(CellBox(0, 0, 40, 30))
+    target = grown.growth_for(CellBox(-50, 10, 20, 90))
+    assert target is not None and target.contains(CellBox(-50, 0, 40, 90))
+    grown.grow_to(target)
+    assert grown.box == target
+    assert due.growth_for(CellBox(-40, 20, 0, 80)) is not None
+    assert due.growth_for(CellBox(-40, 20, 0, 80), target) is None
+    assert due.growth_for(CellBox(-50, 10, 20, 300), target) == grown.growth_for(CellBox(-50, 10, 20, 300))
+
+
 def test_ensure_is_a_no_op_for_a_box_already_inside():
     grid = GrowingGrid(RESOLUTION, LAYERS, max_cells=100_000, chunk=16)
     assert grid.ensure(CellBox(0, 0, 10, 10))

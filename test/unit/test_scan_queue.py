@@ -112,27 +112,40 @@ def test_a_map_read_between_scans_shows_every_scan_queued_before(monkeypatch):
     assert_same_maps(queued, reference)
 
 
-def test_the_grid_grows_between_batches_as_it_grows_scan_by_scan(monkeypatch):
-    """A scan beyond the grid waits for the running batches, then the grid grows; a scan
-    past max_cells is rejected at once, queueing nothing."""
+@pytest.mark.parametrize("split_below", [0.0, 1e9], ids=["unsplit", "split"])
+def test_the_grid_grows_between_batches_as_it_grows_scan_by_scan(monkeypatch, split_below):
+    """A scan beyond the grid queues a growth after the running batches and returns (the
+    batches are slowed here so that they still run); a scan past max_cells is rejected at
+    once, queueing nothing. With split batches the walker adds L only after the growth."""
     monkeypatch.setattr(scan_queue, "BATCH_SCANS", 5)
+    monkeypatch.setattr(scan_queue, "SPLIT_BELOW", split_below)
+    apply_scans = compiled.apply_scans
+
+    def slow(*arguments):
+        time.sleep(0.01)
+        return apply_scans(*arguments)
+
+    monkeypatch.setattr(compiled, "apply_scans", slow)
     config = replace(CONFIGS["paper3"], max_cells=400_000, grow_chunk=16)
     queued, reference = OnlineMapper(config), OnlineMapper(config)
     walk = [(scan, Pose2D(3.0 * k, 1.5 * k, pose.yaw)) for k, (scan, pose) in enumerate(hokuyo_like(8, 40))]
-    outcomes = []
+    outcomes, queued_growths = [], 0
     for scan, pose in walk:
         try:
             reference.insert_scan(scan, pose)
             expected = None
         except ScanRejected as error:
             expected = error.reason
+        window = queued._queue.window
         try:
             queued.queue_scan(scan, pose)
             outcomes.append((expected, None))
         except ScanRejected as error:
             outcomes.append((expected, error.reason))
+        queued_growths += queued._queue.window not in (None, window)
     assert all(expected == got for expected, got in outcomes)
     assert sum(got == Reason.MAP_TOO_LARGE for _, got in outcomes) > 5  # the walk leaves max_cells
+    assert queued_growths >= 3
     assert_same_maps(queued, reference)
 
 
