@@ -134,14 +134,28 @@ class GrowingGrid:
 
     def grow_to(self, target: CellBox) -> None:
         """Move the layers into ``target`` (a window holding the grid's, from growth_for),
-        one at a time, so that only one old layer is held beside the new ones."""
+        one at a time, so that only one old layer is held beside the new ones. Of a zero
+        layer only the rows from its first to its last non-zero one are copied: the rest
+        of the new array stays untouched memory (a layer never written, as the counts of
+        change detection when it is off, costs nothing)."""
         rows, cols = box_slices(target, self.box)
         for name, spec in self._layer_specs.items():
             new = _filled((target.y1 - target.y0, target.x1 - target.x0), spec)
             if self.box.cells:
-                new[rows, cols] = self.layers[name]
+                old = self.layers[name]
+                first, last = _written_rows(old, spec.fill)
+                new[rows.start + first : rows.start + last, cols] = old[first:last]
             self.layers[name] = new
         self.box = target
+
+
+def _written_rows(layer: np.ndarray, fill: float | int | bool) -> tuple[int, int]:
+    """[first, last) of the rows of ``layer`` from its first to its last one holding a
+    non-zero cell; every row for a layer whose fill is not zero."""
+    if fill != 0:
+        return 0, layer.shape[0]
+    used = np.flatnonzero(layer.any(axis=1))
+    return (int(used[0]), int(used[-1]) + 1) if used.size else (0, 0)
 
 
 def _filled(shape: tuple[int, int], spec: Layer) -> np.ndarray:

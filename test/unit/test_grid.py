@@ -134,6 +134,22 @@ def test_growth_for_a_window_the_grid_is_due_to_grow_to_pads_that_window():
     assert due.growth_for(CellBox(-50, 10, 20, 300), target) == grown.growth_for(CellBox(-50, 10, 20, 300))
 
 
+def test_growth_copies_a_zero_layer_from_its_first_to_its_last_written_row():
+    grid = GrowingGrid(RESOLUTION, LAYERS, max_cells=1_000_000, chunk=16)
+    grid.ensure(CellBox(0, 0, 40, 30))
+    grid["log_odds"][11:14, 5:9] = 1.5  # rows 11-13 written, the rest zero
+    grid["values"][...] = 7
+    old_box, old = grid.box, snapshot(grid)
+    assert grid.ensure(CellBox(-20, -20, 40, 30))
+    rows, cols = grid.slices(old_box)
+    for name in LAYERS:
+        np.testing.assert_array_equal(grid[name][rows, cols], old[name], err_msg=name)
+    assert not grid["known"].any() and grid["log_odds"].sum() == 1.5 * 12
+    assert (grid["values"] == 7).sum() == old_box.cells and (
+        grid["values"] == -1
+    ).sum() == grid.box.cells - old_box.cells
+
+
 def test_ensure_is_a_no_op_for_a_box_already_inside():
     grid = GrowingGrid(RESOLUTION, LAYERS, max_cells=100_000, chunk=16)
     assert grid.ensure(CellBox(0, 0, 10, 10))
