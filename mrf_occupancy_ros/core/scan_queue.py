@@ -74,7 +74,8 @@ def batchable(rule: UpdateRule, sparse: bool) -> bool:
 
 
 class ScanQueue:
-    """Placed scans waiting for integration, and the batches running on the helper."""
+    """Placed scans waiting for integration, and the batches (and growths) running on the
+    engine's worker threads."""
 
     def __init__(self) -> None:
         self._beams: list[BeamEnds] = []
