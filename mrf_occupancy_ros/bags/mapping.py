@@ -382,9 +382,10 @@ def _map_bags(
         notes.append(f"no metrics: {frames}")
         truth = None
     seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
-    result = MappingResult(combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes)
-    result.kernel_wait_seconds = started - waiting
-    return result
+    return MappingResult(
+        combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes,
+        kernel_wait_seconds=started - waiting,
+    )  # fmt: skip
 
 
 def _outside_mapping(timeline: MapTimeline | None, view: ReplayView | None) -> float:

@@ -284,9 +284,20 @@ def table(results: dict[str, Any]) -> str:
         rows += cluster.table_rows(results["scale_out"])
     if "changes" in results:
         rows += changes.table_rows(results["changes"])
+    return markdown(rows)
+
+
+def markdown(rows: list[tuple[str, str, str]]) -> str:
+    """A Markdown table of (item, measured, target) rows, the first one its header."""
     lines = [f"| {' | '.join(row)} |" for row in rows]
     lines.insert(1, "|---|---|---|")
     return "\n".join(lines) + "\n"
+
+
+def write_item(out: Path, stem: str, results: dict[str, Any], rows: list[tuple[str, str, str]]) -> None:
+    """One item on its own: STEM.json (with the machine) and STEM.md, its table."""
+    (out / f"{stem}.json").write_text(json.dumps(results, indent=2) + "\n")
+    (out / f"{stem}.md").write_text(markdown([("item", "measured", "target"), *rows]))
 
 
 def _histories(text: str) -> tuple[int, ...]:
@@ -381,22 +392,14 @@ def main(argv: list[str] | None = None) -> None:
 
 def write_user_path(out: Path, results: dict[str, Any]) -> None:
     """Item U on its own: user_path.json (with the machine) and user_path.md."""
-    (out / "user_path.json").write_text(json.dumps(results, indent=2) + "\n")
-    rows = [("item", "measured", "target"), *user_path.table_rows(results["user_path"])]
-    lines = [f"| {' | '.join(row)} |" for row in rows]
-    lines.insert(1, "|---|---|---|")
-    (out / "user_path.md").write_text("\n".join(lines) + "\n")
+    write_item(out, "user_path", results, user_path.table_rows(results["user_path"]))
     print((out / "user_path.md").read_text(), end="")
     print(f"wrote {out / 'user_path.json'} and user_path.md")
 
 
 def write_changes(out: Path, results: dict[str, Any]) -> None:
     """Item 8 on its own: changes.json (with the machine), changes.md, changes.png and .svg."""
-    (out / "changes.json").write_text(json.dumps(results, indent=2) + "\n")
-    rows = [("item", "measured", "target"), *changes.table_rows(results["changes"])]
-    lines = [f"| {' | '.join(row)} |" for row in rows]
-    lines.insert(1, "|---|---|---|")
-    (out / "changes.md").write_text("\n".join(lines) + "\n")
+    write_item(out, "changes", results, changes.table_rows(results["changes"]))
     write_changes_plot(out, results["changes"])
     print(f"wrote {out / 'changes.json'}, changes.md, changes.png and changes.svg")
 
