@@ -13,8 +13,11 @@ parallel on Dask workers (cluster.py: ``jobs`` > 1 on a local cluster, or a runn
 ``scheduler``) gives bit-for-bit the same result as mapping them one after another.
 Otherwise the sum is not the map of all the scans, and the bags are mapped in order into
 one mapper.
-maps.mcap is written by map_timeline.MapTimeline; with a live view (foxglove_view) the
-scans, laser poses and maps are also served as they are mapped, and nothing else changes.
+maps.mcap is written by timeline.MapTimeline: the maps on its publish clock while mapping,
+and the final pair, MappingResult.final, when the caller says (after its other outputs, once
+the log-odds are no longer held: serialising a big map takes three copies of its values).
+With a live view (foxglove_view) the scans, laser poses and maps are also served as they are
+mapped, and nothing else changes.
 """
 
 from __future__ import annotations
@@ -22,9 +25,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
-from contextlib import ExitStack
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -44,9 +45,8 @@ from ..ingest.pipeline import PipelineStats, ScanPipeline
 from ..ingest.pose_sync import PoseSource, TfPoses
 from .plan import BagPlan
 from .reader import BagReader
-from .timeline import MapTimeline
+from .timeline import MapPair, MapTimeline
 from .typestore import NS, grid_values
-from .writer import mcap_file
 
 if TYPE_CHECKING:
     from .foxglove_view import ReplayView
@@ -240,7 +240,7 @@ def _map_bag_alone(plan: BagPlan, values: dict[str, Value], track: bool, holdout
 @dataclass
 class MappingResult:
     """The maps of all bags and how they were made; ``seconds`` is the mapping time,
-    ``timeline_seconds`` the time spent writing maps.mcap."""
+    ``final`` the last pair for the timeline (MapTimeline.finish)."""
 
     mapper: OnlineMapper
     runs: list[BagRun]
@@ -248,8 +248,7 @@ class MappingResult:
     views: list[ScanView]
     combine: str
     seconds: float
-    timeline_messages: int = 0
-    timeline_seconds: float = 0.0
+    final: MapPair
     notes: list[str] = field(default_factory=list)
     kernel_wait_seconds: float = 0.0
     """Time spent before mapping waiting for the compiled kernels to load."""
@@ -270,46 +269,22 @@ def map_bags(
     plans: list[BagPlan],
     values: dict[str, Value],
     jobs: int = 1,
-    timeline_path: Path | None = None,
+    timeline: MapTimeline | None = None,
     progress: Callable[[int], None] | None = None,
-    timeline_period: float | None = None,
     holdout_every: int = 0,
     scheduler: str | None = None,
     view: ReplayView | None = None,
 ) -> MappingResult:
-    """Map every bag into one map (see the module docstring for how bags combine) and,
-    with ``timeline_path``, write maps.mcap there (the final maps, and the published ones
-    every ``timeline_period`` s of bag time if given); ``progress`` is called with the
-    number of scans read so far; ``holdout_every`` k > 0 keeps every k-th scan of each
-    bag out of the map (MappingResult.held_out). ``jobs`` > 1 maps the bags on a local
-    Dask cluster of that many worker processes, ``scheduler`` (an address such as
-    tcp://10.0.0.5:8786) on a running Dask cluster; raises cluster.ClusterError when
-    the cluster cannot be reached or a worker fails. ``view`` serves the mapping live
-    (the final maps only when mapped in parallel)."""
+    """Map every bag into one map (see the module docstring for how bags combine), with
+    ``timeline`` getting the maps on its publish clock (the final pair is the caller's:
+    ``timeline.finish(result.final)``); ``progress`` is called with the number of scans
+    read so far; ``holdout_every`` k > 0 keeps every k-th scan of each bag out of the map
+    (MappingResult.held_out). ``jobs`` > 1 maps the bags on a local Dask cluster of that
+    many worker processes, ``scheduler`` (an address such as tcp://10.0.0.5:8786) on a
+    running Dask cluster; raises cluster.ClusterError when the cluster cannot be reached or
+    a worker fails. ``view`` serves the mapping live (the final maps only when mapped in
+    parallel)."""
     config = mapper_config(values)
-    with ExitStack() as stack:
-        timeline = None
-        if timeline_path is not None:
-            writer = stack.enter_context(mcap_file(timeline_path))
-            timeline = MapTimeline(writer, timeline_period, plans[0].fixed_frame)
-        result = _map_bags(plans, values, config, jobs, timeline, progress, holdout_every, scheduler, view)
-        closing = time.perf_counter()
-    if timeline is not None:
-        result.timeline_seconds = timeline.seconds + time.perf_counter() - closing
-    return result
-
-
-def _map_bags(
-    plans: list[BagPlan],
-    values: dict[str, Value],
-    config: MapperConfig,
-    jobs: int,
-    timeline: MapTimeline | None,
-    progress: Callable[[int], None] | None,
-    holdout_every: int,
-    scheduler: str | None = None,
-    view: ReplayView | None = None,
-) -> MappingResult:
     track = any(plan.truth_topic for plan in plans)
     waiting = time.perf_counter()
     if config.engine == Engine.NUMBA:
@@ -336,14 +311,14 @@ def _map_bags(
         for run in runs[1:]:
             combined.add(run.mapper)
         combine = f"sum of {len(plans)} per-bag maps, mapped in parallel by {where}"
+        last = BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs))
         if timeline is not None:
             if timeline.period_ns is not None:
                 notes.append("mapped in parallel: maps.mcap holds the final maps only")
             timeline.start_bag(max(run.last_ns or 0 for run in runs))
-            timeline.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
         if view is not None:
             view.start_bag(max(run.last_ns or 0 for run in runs))
-            view.finish(BagMaps(0, combined, runs[-1].stats, base_stamp_ns=_newest(runs)))
+            view.finish(last)
     else:
         shared = None if config.additive else TrackedMapper(config, track, holdout_every)
         combined = None
@@ -357,8 +332,6 @@ def _map_bags(
                 None if progress is None else (lambda stats, done=done: progress(done + stats.scans_received))
             )
             runs.append(map_bag(plan, pipeline, timeline, source, on_scan, view))
-            if timeline is not None and index == len(plans) - 1:
-                timeline.finish(source)
             if view is not None and index == len(plans) - 1:
                 view.finish(source)
             if combined is None:
@@ -371,7 +344,7 @@ def _map_bags(
             combine = f"bags mapped in order into one mapper ({order})"
         else:
             combine = f"sum of {len(plans)} per-bag maps"
-    timeline_messages = timeline.count if timeline is not None else 0
+        last = source  # its revision: what the timeline published last, if the map is unchanged
     assert combined is not None
     mappers = {id(run.mapper): run.mapper for run in runs}.values()
     views = [view for mapper in mappers for view in mapper.views]
@@ -382,8 +355,9 @@ def _map_bags(
         notes.append(f"no metrics: {frames}")
         truth = None
     seconds = time.perf_counter() - started - _outside_mapping(timeline, view)
+    final = MapPair.of(combined, last.revision, last.stamp_ns)  # the sum: no copy of the maps
     return MappingResult(
-        combined, runs, truth, views, combine, seconds, timeline_messages, notes=notes,
+        combined, runs, truth, views, combine, seconds, final, notes=notes,
         kernel_wait_seconds=started - waiting,
     )  # fmt: skip
 

@@ -9,6 +9,8 @@ laser's path over them, a scale bar, a title naming the bags, scans and paramete
 from __future__ import annotations
 
 import json
+import sys
+import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core.conversions import probability
+from ..errors import ReplayError
 from ..evaluation.metrics import ScanView, align, map_metrics, visibility
 from ..evaluation.truth import World
 from ..files.figures import save, side_by_side
@@ -147,3 +150,71 @@ def write_summary(out: Path, summary: dict[str, Any]) -> Path:
     path = out / "summary.json"
     path.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
     return path
+
+
+def nothing_mapped_reason(summary: dict[str, Any]) -> str:
+    """Why no scan was integrated, from the summary's counts, in a few words."""
+    parts = [f"{summary['scans_read']} scans read"]
+    for kind in ("scans", "poses", "transforms"):
+        rejected = summary.get(f"{kind}_rejected")
+        if rejected:
+            reasons = ", ".join(f"{reason} {count}" for reason, count in rejected.items())
+            parts.append(f"{kind} rejected: {reasons}")
+    return "; ".join(parts)
+
+
+class Outputs:
+    """The output folder of one replay: the map files and figure (``write``), then,
+    once the caller has written maps.mcap, summary.json (``close``). ``written_seconds``
+    is the time spent writing so far, ``written`` the files."""
+
+    def __init__(
+        self, out: Path, values: dict[str, Value], params_source: str, bags: list[str], notes: list[str]
+    ):
+        self.out, self.values, self.bags = out, values, bags
+        self.summary: dict[str, Any] = {"parameters_from": params_source}
+        self.notes = notes
+        self.written: list[Path] = []
+        self.written_seconds = 0.0
+
+    def write(
+        self, summary: dict[str, Any], maps: FinalMaps, truth: World | None, views: list[ScanView],
+        written_seconds: float,
+    ) -> None:  # fmt: skip
+        """The summary of the mapping, metrics against ``truth`` (if any), the map files
+        and maps.png. Raises ReplayError, after writing summary.json, if no scan was
+        integrated."""
+        self.written_seconds += written_seconds
+        self.summary = summary | self.summary
+        summary = self.summary
+        if self.notes:
+            summary.setdefault("notes", []).extend(self.notes)
+        if summary["scans_integrated"] == 0:
+            write_summary(self.out, summary)
+            reason = nothing_mapped_reason(summary)
+            raise ReplayError(f"no scan was integrated ({reason}); see {self.out / 'summary.json'}")
+        summary["map"] = map_summary(maps)
+        summary["parameters"] = self.values
+        summary["metrics"] = None
+        if truth is not None:
+            started = time.perf_counter()
+            try:
+                summary["metrics"] = compute_metrics(maps, truth, views)
+                summary["metrics_seconds"] = round(time.perf_counter() - started, 4)
+            except ValueError as error:
+                summary["metrics_skipped"] = str(error)
+                print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
+        started = time.perf_counter()
+        self.written += write_map_files(self.out, maps, self.values, self.bags, summary["scans_integrated"])
+        self.written_seconds += time.perf_counter() - started
+
+    def close(self, started: float) -> dict[str, Any]:
+        """Write summary.json (the writing time, the bytes written and the wall time since
+        ``started``, a perf_counter) and return the summary."""
+        self.written.append(self.out / "maps.mcap")
+        summary = self.summary
+        summary["writing_seconds"] = round(self.written_seconds, 4)
+        summary["output_bytes"] = sum(path.stat().st_size for path in self.written)
+        summary["wall_seconds"] = round(time.perf_counter() - started, 4)
+        self.written.append(write_summary(self.out, summary))
+        return summary

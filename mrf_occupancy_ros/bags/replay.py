@@ -35,9 +35,11 @@ from ..files.params import Value, defaults, load_params_file, mapper_config
 from ..ingest.diagnosis import diagnose
 from ..view import DEFAULT_PORT
 from .mapping import BagRun, MappingResult, map_bags
-from .outputs import FinalMaps, compute_metrics, counts, map_summary, write_map_files, write_summary
-from .plan import PlanOptions, plan_bag
+from .outputs import FinalMaps, Outputs, counts
+from .plan import BagPlan, PlanOptions, plan_bag
 from .recordings import separate_recordings
+from .timeline import MapPair, MapTimeline
+from .writer import mcap_file
 
 PACKAGE = "mrf_occupancy_ros"
 DEFAULT_BAG = "corridor"
@@ -207,7 +209,6 @@ def offline_summary(result: MappingResult, jobs: int, scheduler: str | None = No
         "jobs": jobs,
         "scheduler": scheduler,
         "combine": result.combine,
-        "timeline_messages": result.timeline_messages,
         "notes": [note for run in runs for note in run.plan.notes] + result.notes,
         "diagnosis": [f"{run.plan.path.name}: {run.diagnosis}" for run in runs if run.diagnosis],
     }
@@ -255,17 +256,6 @@ def engine_summary(result: MappingResult) -> dict[str, Any]:
     }
 
 
-def nothing_mapped_reason(summary: dict[str, Any]) -> str:
-    """Why no scan was integrated, from the summary's counts, in a few words."""
-    parts = [f"{summary['scans_read']} scans read"]
-    for kind in ("scans", "poses", "transforms"):
-        rejected = summary.get(f"{kind}_rejected")
-        if rejected:
-            reasons = ", ".join(f"{reason} {count}" for reason, count in rejected.items())
-            parts.append(f"{kind} rejected: {reasons}")
-    return "; ".join(parts)
-
-
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     engine.load_in_background()  # while the bags are planned; mapping waits for the rest
@@ -282,86 +272,75 @@ def run(args: argparse.Namespace) -> int:
     recordings = separate_recordings(plans)
     if recordings:
         print(f"mrf_replay: note: {recordings}", file=sys.stderr)
-    planning = time.perf_counter() - started
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise ReplayError(f"cannot create {out}: {error.strerror}") from None
-    writing = 0.0
+    notes = [recordings] if recordings else []
+    outputs = Outputs(out, values, params_source, [plan.path.name for plan in plans], notes)
+    outputs.summary["planning_seconds"] = round(time.perf_counter() - started, 4)
     if args.live:
         from .live import live_replay  # it imports rclpy, needed only here
 
         if args.foxglove is not None:  # the node serves the view
             values["foxglove_port"] = args.foxglove
         summary, maps, truth, views = live_replay(plans, values, args, out)
-        writing = summary["writing_seconds"]
+        outputs.write(summary, maps, truth, views, summary["writing_seconds"])
     else:
-        period = timeline_period(args, values)
-        timeline = out / "maps.mcap"
-        view = None
-        if args.foxglove is not None:
-            from .foxglove_view import open_view  # loads the Foxglove SDK: only here
-
-            view = open_view(args.foxglove, plans, float(values["publish_period"]), args.rate)
-            print(f"mrf_replay: Foxglove view on ws://<this host>:{args.foxglove}", file=sys.stderr)
-        try:
-            with scan_bar(sum(plan.scan_count for plan in plans), args.no_progress) as bar:
-                read = lambda done: bar.update(done - bar.n)  # noqa: E731 (map_bags counts the scans read)
-                result = map_bags(
-                    plans, values, args.jobs, timeline, read, period, scheduler=args.scheduler, view=view
-                )
-        finally:
-            if view is not None:
-                view.close()
-        for note in result.notes:
-            print(f"mrf_replay: note: {note}", file=sys.stderr)
-        tolerance = float(values["pose_tolerance"])
-        for bag in result.runs:
-            bag.diagnosis = diagnose(bag.stats, bag.plan.inputs, tolerance, bag.plan.alternative)
-            if bag.diagnosis:
-                print(f"mrf_replay: {bag.plan.path.name}: {bag.diagnosis}", file=sys.stderr)
-        mapper = result.mapper
-        maps = FinalMaps(
-            mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
-            mapper.raw, mapper.filtered, tuple(result.paths),
-        )  # fmt: skip
-        summary, truth, views = offline_summary(result, args.jobs, args.scheduler), result.truth, result.views
-        summary["engine"] = engine_summary(result)
-        writing = result.timeline_seconds
-    summary["planning_seconds"] = round(planning, 4)
-    if recordings:
-        summary.setdefault("notes", []).append(recordings)
-    if summary["scans_integrated"] == 0:
-        write_summary(out, summary)
-        reason = nothing_mapped_reason(summary)
-        raise ReplayError(f"no scan was integrated ({reason}); see {out / 'summary.json'}")
-    summary["map"] = map_summary(maps)
-    summary["parameters_from"] = params_source
-    summary["parameters"] = values
-    summary["metrics"] = None
-    if truth is not None:
-        metrics_started = time.perf_counter()
-        try:
-            summary["metrics"] = compute_metrics(maps, truth, views)
-            summary["metrics_seconds"] = round(time.perf_counter() - metrics_started, 4)
-        except ValueError as error:
-            summary["metrics_skipped"] = str(error)
-            print(f"mrf_replay: note: no metrics against the ground truth: {error}", file=sys.stderr)
-    writing_started = time.perf_counter()
-    names = [plan.path.name for plan in plans]
-    written = [*write_map_files(out, maps, values, names, summary["scans_integrated"]), out / "maps.mcap"]
-    summary["writing_seconds"] = round(writing + time.perf_counter() - writing_started, 4)
-    summary["output_bytes"] = sum(path.stat().st_size for path in written)
-    summary["wall_seconds"] = round(time.perf_counter() - started, 4)
-    written.append(write_summary(out, summary))
+        with mcap_file(out / "maps.mcap") as writer:
+            timeline = MapTimeline(writer, timeline_period(args, values), plans[0].fixed_frame)
+            final = replay_offline(args, plans, values, timeline, outputs)
+            closing = time.perf_counter()
+            timeline.finish(final)  # last, once the log-odds are released: see bags.mapping
+        outputs.summary["timeline_messages"] = timeline.count
+        outputs.written_seconds += time.perf_counter() - closing
+    summary = outputs.close(started)
     rate = summary.get("scans_per_second")
     print(
         f"mrf_replay: {summary['scans_integrated']}/{summary['scans_read']} scans integrated"
         + (f" ({rate:,.0f} scans/s)" if rate else "")
-        + f"; wrote {', '.join(p.name for p in written)} to {out}"
+        + f"; wrote {', '.join(p.name for p in outputs.written)} to {out}"
     )
     return 0
+
+
+def replay_offline(
+    args: argparse.Namespace, plans: list[BagPlan], values: dict[str, Value], timeline: MapTimeline,
+    outputs: Outputs,
+) -> MapPair:  # fmt: skip
+    """Map the bags here (``timeline`` gets the maps on its publish clock) and write every
+    output but the timeline's final pair, which is returned: when this returns, nothing
+    holds the mapper's log-odds any longer."""
+    view = None
+    if args.foxglove is not None:
+        from .foxglove_view import open_view  # loads the Foxglove SDK: only here
+
+        view = open_view(args.foxglove, plans, float(values["publish_period"]), args.rate)
+        print(f"mrf_replay: Foxglove view on ws://<this host>:{args.foxglove}", file=sys.stderr)
+    try:
+        with scan_bar(sum(plan.scan_count for plan in plans), args.no_progress) as bar:
+            read = lambda done: bar.update(done - bar.n)  # noqa: E731 (map_bags counts the scans read)
+            result = map_bags(plans, values, args.jobs, timeline, read, scheduler=args.scheduler, view=view)
+    finally:
+        if view is not None:
+            view.close()
+    for note in result.notes:
+        print(f"mrf_replay: note: {note}", file=sys.stderr)
+    tolerance = float(values["pose_tolerance"])
+    for bag in result.runs:
+        bag.diagnosis = diagnose(bag.stats, bag.plan.inputs, tolerance, bag.plan.alternative)
+        if bag.diagnosis:
+            print(f"mrf_replay: {bag.plan.path.name}: {bag.diagnosis}", file=sys.stderr)
+    mapper = result.mapper
+    maps = FinalMaps(
+        mapper.raw_values, mapper.filtered_values, mapper.resolution, mapper.origin,
+        mapper.raw, mapper.filtered, tuple(result.paths),
+    )  # fmt: skip
+    summary = offline_summary(result, args.jobs, args.scheduler)
+    summary["engine"] = engine_summary(result)
+    outputs.write(summary, maps, result.truth, result.views, timeline.seconds)
+    return result.final
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,11 +12,11 @@ can be reported apart.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from ..core.mapper import OnlineMapper
 from ..ingest.publication import PublishRule
 
 MAP_TOPICS = ("/map", "/map_raw")
@@ -38,6 +38,22 @@ class GridWriter(Protocol):
     ) -> None: ...
 
 
+class MapValues(Protocol):
+    """Both maps as OccupancyGrid values (an OnlineMapper, or a MapPair)."""
+
+    @property
+    def filtered_values(self) -> np.ndarray: ...
+
+    @property
+    def raw_values(self) -> np.ndarray: ...
+
+    @property
+    def resolution(self) -> float: ...
+
+    @property
+    def origin(self) -> tuple[float, float]: ...
+
+
 class MapSource(Protocol):
     """What is being published: the maps so far, their revision and newest scan stamp."""
 
@@ -47,7 +63,28 @@ class MapSource(Protocol):
     @property
     def stamp_ns(self) -> int | None: ...
 
-    def maps(self) -> OnlineMapper: ...
+    def maps(self) -> MapValues: ...
+
+
+@dataclass(frozen=True)
+class MapPair:
+    """A MapSource of maps that no longer change: their values (row 0 = lowest y; views of
+    the mapper's layers, which they keep alone once the mapper is dropped), revision and
+    newest scan stamp (ns, None before the first)."""
+
+    filtered_values: np.ndarray
+    raw_values: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    revision: object
+    stamp_ns: int | None
+
+    @classmethod
+    def of(cls, maps: MapValues, revision: object, stamp_ns: int | None) -> MapPair:
+        return cls(maps.filtered_values, maps.raw_values, maps.resolution, maps.origin, revision, stamp_ns)
+
+    def maps(self) -> MapPair:
+        return self
 
 
 class MapTimeline:

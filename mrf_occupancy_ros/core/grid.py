@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import MapCapacityError
+from .layer_memory import move_rows, zeroed
 
 
 @dataclass(frozen=True)
@@ -134,17 +135,19 @@ class GrowingGrid:
 
     def grow_to(self, target: CellBox) -> None:
         """Move the layers into ``target`` (a window holding the grid's, from growth_for),
-        one at a time, so that only one old layer is held beside the new ones. Of a zero
-        layer only the rows from its first to its last non-zero one are copied: the rest
-        of the new array stays untouched memory (a layer never written, as the counts of
-        change detection when it is off, costs nothing)."""
+        one at a time, each in blocks of rows whose old pages are released as they are
+        copied (layer_memory.move_rows): a growth holds the new layers and one block of an
+        old one, not the old layers beside the new. Of a zero layer only the rows from its
+        first to its last non-zero one are copied: the rest of the new array stays
+        untouched memory (a layer never written, as the counts of change detection when it
+        is off, costs nothing). The old arrays, and views of them, are invalid after it."""
         rows, cols = box_slices(target, self.box)
         for name, spec in self._layer_specs.items():
             new = _filled((target.y1 - target.y0, target.x1 - target.x0), spec)
             if self.box.cells:
                 old = self.layers[name]
                 first, last = _written_rows(old, spec.fill)
-                new[rows.start + first : rows.start + last, cols] = old[first:last]
+                move_rows(old, new, first, last, rows.start, cols)
             self.layers[name] = new
         self.box = target
 
@@ -159,9 +162,10 @@ def _written_rows(layer: np.ndarray, fill: float | int | bool) -> tuple[int, int
 
 
 def _filled(shape: tuple[int, int], spec: Layer) -> np.ndarray:
-    """A new layer of ``spec``'s fill; a zero fill is left to the operating system (calloc:
-    pages are zeroed when first touched, so the unknown part of a large map costs nothing
-    until it is written)."""
-    if spec.fill == 0:
-        return np.zeros(shape, dtype=spec.dtype)
-    return np.full(shape, spec.fill, dtype=spec.dtype)
+    """A new layer of ``spec``'s fill (layer_memory.zeroed); a zero fill is left to the
+    operating system (pages are zeroed when first touched, so the unknown part of a large
+    map costs nothing until it is written)."""
+    layer = zeroed(shape, spec.dtype)
+    if spec.fill != 0:
+        layer.fill(spec.fill)
+    return layer

@@ -35,6 +35,9 @@ PATH_COLOUR = "#e8001c"
 """The robot's path: a red that no grey level of a map is."""
 MARGIN_CELLS = 2
 """Cells shown around the known part of the maps."""
+CHUNK_CELLS = 1 << 24
+"""Cells of a map read at a time while finding its known part or shrinking it, so that a
+figure of a big map holds no full-size temporary array."""
 
 Limits = tuple[float, float, float, float]
 """x0, y0, x1, y1 (m, the map's frame): the part of a map drawn."""
@@ -53,17 +56,27 @@ def known_limits(
 ) -> Limits:
     """The extent (m) of every known (>= 0) cell of the maps (one lattice), plus ``margin``
     cells, within the maps; the whole extent when nothing is known."""
-    known = np.zeros(maps[0].shape, dtype=bool)
-    for values in maps:
-        known |= values >= 0
-    if not known.any():
-        return extent(known.shape, resolution, origin)
-    rows = np.flatnonzero(known.any(axis=1))
-    cols = np.flatnonzero(known.any(axis=0))
-    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, known.shape[0])
-    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, known.shape[1])
+    shape = maps[0].shape
+    known_rows, known_cols = np.zeros(shape[0], dtype=bool), np.zeros(shape[1], dtype=bool)
+    for part in _row_chunks(shape):
+        for values in maps:
+            known = values[part] >= 0
+            known_rows[part] |= known.any(axis=1)
+            known_cols |= known.any(axis=0)
+    if not known_rows.any():
+        return extent(shape, resolution, origin)
+    rows, cols = np.flatnonzero(known_rows), np.flatnonzero(known_cols)
+    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, shape[0])
+    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, shape[1])
     x0, y0 = float(origin[0]), float(origin[1])
     return x0 + c0 * resolution, y0 + r0 * resolution, x0 + c1 * resolution, y0 + r1 * resolution
+
+
+def _row_chunks(shape: tuple[int, ...]) -> list[slice]:
+    """Consecutive slices of the rows of an array of ``shape`` (rows, cols), each of about
+    CHUNK_CELLS cells (one row at least)."""
+    step = max(1, CHUNK_CELLS // max(shape[1], 1))
+    return [slice(start, min(start + step, shape[0])) for start in range(0, shape[0], step)]
 
 
 def scale_bar_length(width: float) -> float:
@@ -158,9 +171,12 @@ def overview(
     c1 = min(math.ceil((x1 - origin[0]) / resolution), cols)
     r1 = min(math.ceil((y1 - origin[1]) / resolution), rows)
     height, width = -(-(r1 - r0) // block), -(-(c1 - c0) // block)
-    padded = np.full((height * block, width * block), -1, dtype=values.dtype)
-    padded[: r1 - r0, : c1 - c0] = values[r0:r1, c0:c1]
-    reduced = padded.reshape(height, block, width, block).max(axis=(1, 3))
+    reduced = np.empty((height, width), dtype=values.dtype)
+    for bands in _row_chunks((height, width * block * block)):  # bands of block rows
+        rows = slice(r0 + bands.start * block, min(r0 + bands.stop * block, r1))
+        padded = np.full(((bands.stop - bands.start) * block, width * block), -1, dtype=values.dtype)
+        padded[: rows.stop - rows.start, : c1 - c0] = values[rows, c0:c1]
+        reduced[bands] = padded.reshape(-1, block, width, block).max(axis=(1, 3))
     corner = (origin[0] + c0 * resolution, origin[1] + r0 * resolution)
     return reduced, block * resolution, corner
 

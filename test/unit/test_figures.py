@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mrf_occupancy_ros.bags.outputs import FinalMaps, maps_figure, write_map_files
+from mrf_occupancy_ros.files import figures
 from mrf_occupancy_ros.files.figures import (
     DPI,
     known_limits,
@@ -125,3 +126,24 @@ def test_maps_png_shows_raw_and_filtered_and_the_path_titled_by_bag_scans_and_pa
     assert red_at(filtered_ax, 0.0, 2.5, pixels)
     plain = maps_figure(maps, defaults(), ["a.mcap", "b.mcap", "c.mcap", "d.mcap"], 7).get_suptitle()
     assert plain.startswith("a.mcap, b.mcap, c.mcap and 1 more: 7 scans") and plain.endswith("no clamp")
+
+
+def test_the_known_part_and_the_overview_are_the_same_read_in_chunks_of_rows(monkeypatch):
+    """A big map is read a few rows at a time (no full-size temporary): the limits and the
+    blocks (occupied over free over unknown) equal those of the map read whole."""
+    rng = np.random.default_rng(7)
+    values = np.full((203, 157), -1, dtype=np.int8)
+    values[40:180, 11:150] = rng.choice(
+        np.array([-1, 0, 100], dtype=np.int8), size=(140, 139), p=[0.5, 0.45, 0.05]
+    )
+    whole = figures.known_limits([values], RESOLUTION, ORIGIN)
+    reduced, cell, corner = figures.overview(values, RESOLUTION, ORIGIN, whole, 4)
+    monkeypatch.setattr(figures, "CHUNK_CELLS", 500)  # 3 rows, and one band of 4 rows, at a time
+    assert figures.known_limits([values], RESOLUTION, ORIGIN) == whole
+    assert whole == pytest.approx((-1.0 + 0.9, 2.0 + 3.8, -1.0 + 15.2, 2.0 + 18.2))
+    chunked, chunked_cell, chunked_corner = figures.overview(values, RESOLUTION, ORIGIN, whole, 4)
+    assert np.array_equal(chunked, reduced) and (chunked_cell, chunked_corner) == (cell, corner)
+    window = values[38:182, 9:152]  # the limits: 2 cells around the known part
+    padded = np.full((144, 144), -1, dtype=np.int8)
+    padded[:, :143] = window
+    assert np.array_equal(reduced, padded.reshape(36, 4, 36, 4).max(axis=(1, 3)))
