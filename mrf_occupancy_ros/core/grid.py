@@ -16,6 +16,9 @@ import numpy as np
 from ..errors import MapCapacityError
 from .layer_memory import move_rows, zeroed
 
+WRITTEN_ROWS_BLOCK = 1 << 20
+"""Bytes of a layer read at a time while looking for its first and last written row."""
+
 
 @dataclass(frozen=True)
 class CellBox:
@@ -154,11 +157,21 @@ class GrowingGrid:
 
 def _written_rows(layer: np.ndarray, fill: float | int | bool) -> tuple[int, int]:
     """[first, last) of the rows of ``layer`` from its first to its last one holding a
-    non-zero cell; every row for a layer whose fill is not zero."""
+    non-zero byte (a written cell); every row for a layer whose fill is not zero. Rows
+    are read as bytes, a block at a time from each end, so a layer written all over is
+    read only near its edges."""
+    rows = layer.shape[0]
     if fill != 0:
-        return 0, layer.shape[0]
-    used = np.flatnonzero(layer.any(axis=1))
-    return (int(used[0]), int(used[-1]) + 1) if used.size else (0, 0)
+        return 0, rows
+    data = layer.reshape(rows, -1).view(np.uint8)
+    block = max(1, WRITTEN_ROWS_BLOCK // max(1, data.shape[1]))
+    first = next((start for start in range(0, rows, block) if data[start : start + block].any()), None)
+    if first is None:
+        return 0, 0
+    first += int(np.argmax(data[first : first + block].any(axis=1)))
+    last = next(stop for stop in range(rows, first, -block) if data[max(first, stop - block) : stop].any())
+    tail = data[max(first, last - block) : last].any(axis=1)
+    return first, last - int(np.argmax(tail[::-1]))
 
 
 def _filled(shape: tuple[int, int], spec: Layer) -> np.ndarray:

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from mrf_occupancy_ros.core import grid as grid_module
 from mrf_occupancy_ros.core.config import MapperConfig
 from mrf_occupancy_ros.core.grid import CellBox, GrowingGrid, Layer
 from mrf_occupancy_ros.core.mapper import OnlineMapper
@@ -233,3 +234,21 @@ def test_first_scan_beyond_max_cells_allocates_nothing():
         mapper.insert_scan(one_beam(5.0), Pose2D(0.0, 0.0, 0.7))
     assert rejected.value.reason == Reason.MAP_TOO_LARGE
     assert mapper.shape == (0, 0) and mapper.grid.nbytes == 0 and mapper.revision == 0
+
+
+def test_the_written_rows_are_found_from_both_ends_as_a_full_scan_finds_them(monkeypatch):
+    """First and last row holding a non-zero byte (a -0.0 counts: growth copies bits),
+    read a block at a time from each end, equal a scan of every row, whatever the block."""
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        rows, cols = int(rng.integers(1, 50)), int(rng.integers(1, 30))
+        layer = np.zeros((rows, cols), dtype=rng.choice([np.float32, np.bool_, np.uint8]))
+        for _ in range(int(rng.integers(0, 4))):
+            layer[rng.integers(0, rows), rng.integers(0, cols)] = 1
+        if layer.dtype == np.float32 and rng.random() < 0.2:
+            layer[rng.integers(0, rows), 0] = -0.0
+        used = np.flatnonzero(layer.view(np.uint8).reshape(rows, -1).any(axis=1))
+        expected = (int(used[0]), int(used[-1]) + 1) if used.size else (0, 0)
+        monkeypatch.setattr(grid_module, "WRITTEN_ROWS_BLOCK", int(rng.integers(1, 150)))
+        assert grid_module._written_rows(layer, 0) == expected
+    assert grid_module._written_rows(np.full((4, 3), -1, dtype=np.int8), -1) == (0, 4)
