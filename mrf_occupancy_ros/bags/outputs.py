@@ -165,8 +165,9 @@ def nothing_mapped_reason(summary: dict[str, Any]) -> str:
 
 class Outputs:
     """The output folder of one replay: the map files and figure (``write``), then,
-    once the caller has written maps.mcap, summary.json (``close``). ``written_seconds``
-    is the time spent writing so far, ``written`` the files."""
+    once the caller has written maps.mcap, summary.json (``close``, which raises
+    ReplayError when no scan was integrated). ``written_seconds`` is the time spent
+    writing so far, ``written`` the files."""
 
     def __init__(
         self, out: Path, values: dict[str, Value], params_source: str, bags: list[str], notes: list[str]
@@ -182,17 +183,14 @@ class Outputs:
         written_seconds: float,
     ) -> None:  # fmt: skip
         """The summary of the mapping, metrics against ``truth`` (if any), the map files
-        and maps.png. Raises ReplayError, after writing summary.json, if no scan was
-        integrated."""
+        and maps.png (none of them if no scan was integrated)."""
         self.written_seconds += written_seconds
         self.summary = summary | self.summary
         summary = self.summary
         if self.notes:
             summary.setdefault("notes", []).extend(self.notes)
         if summary["scans_integrated"] == 0:
-            write_summary(self.out, summary)
-            reason = nothing_mapped_reason(summary)
-            raise ReplayError(f"no scan was integrated ({reason}); see {self.out / 'summary.json'}")
+            return
         summary["map"] = map_summary(maps)
         summary["parameters"] = self.values
         summary["metrics"] = None
@@ -210,9 +208,14 @@ class Outputs:
 
     def close(self, started: float) -> dict[str, Any]:
         """Write summary.json (the writing time, the bytes written and the wall time since
-        ``started``, a perf_counter) and return the summary."""
-        self.written.append(self.out / "maps.mcap")
+        ``started``, a perf_counter) and return the summary. Raises ReplayError, after
+        writing summary.json, if no scan was integrated."""
         summary = self.summary
+        if summary["scans_integrated"] == 0:
+            write_summary(self.out, summary)
+            reason = nothing_mapped_reason(summary)
+            raise ReplayError(f"no scan was integrated ({reason}); see {self.out / 'summary.json'}")
+        self.written.append(self.out / "maps.mcap")
         summary["writing_seconds"] = round(self.written_seconds, 4)
         summary["output_bytes"] = sum(path.stat().st_size for path in self.written)
         summary["wall_seconds"] = round(time.perf_counter() - started, 4)

@@ -6,11 +6,14 @@ process holds both. Layers made here live in a private anonymous memory map (zer
 until written, as calloc gives), so a copy can return the old array's pages to the
 operating system as soon as their rows are copied (madvise MADV_DONTNEED): the peak of a
 growth is then the new layers plus one block of rows, not the new plus the old layer.
-Where the platform has no madvise, arrays are plain numpy ones and nothing is released.
+Where the platform has no madvise, arrays are plain numpy ones and nothing is released;
+where an advice is refused (a kernel without transparent huge pages, memory locked by
+mlockall as real-time setups do), it is not given and the copy goes on as a plain one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 
 import numpy as np
@@ -30,12 +33,16 @@ def zeroed(shape: tuple[int, int], dtype: type) -> np.ndarray:
         return np.zeros(shape, dtype=dtype)
     memory = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE, prot=mmap.PROT_READ | mmap.PROT_WRITE)
     if HUGE_PAGES:  # as numpy asks for its own large arrays: fewer TLB misses in the kernels
-        memory.madvise(mmap.MADV_HUGEPAGE)
+        with contextlib.suppress(OSError):  # none in this kernel: a hint, as numpy treats it
+            memory.madvise(mmap.MADV_HUGEPAGE)
     return np.frombuffer(memory, dtype=dtype).reshape(shape)
 
 
 def _mapping(array: np.ndarray) -> mmap.mmap | None:
-    """The anonymous map ``array`` (made by zeroed, whole) lives in, else None."""
+    """The anonymous map ``array`` (made by zeroed, whole and in its own order) lives in,
+    else None."""
+    if not array.flags.c_contiguous:
+        return None
     base = array.base
     while isinstance(base, np.ndarray):
         base = base.base
@@ -47,7 +54,9 @@ def _mapping(array: np.ndarray) -> mmap.mmap | None:
 def move_rows(old: np.ndarray, new: np.ndarray, first: int, last: int, row0: int, cols: slice) -> None:
     """``new[row0 + r, cols] = old[r]`` for the rows r in [first, last), in blocks, and
     release the pages of ``old`` up to each block's end as it is copied (when ``old`` came
-    from zeroed): afterwards ``old`` reads as zeros there and must not be used again."""
+    from zeroed): afterwards ``old`` reads as zeros there and must not be used again. If
+    the system refuses a release, the rest is copied without releasing: every row is
+    still copied from pages not yet released."""
     memory = _mapping(old)
     row_bytes = old.shape[1] * old.itemsize
     block = max(1, BLOCK_BYTES // max(1, row_bytes))
@@ -58,5 +67,8 @@ def move_rows(old: np.ndarray, new: np.ndarray, first: int, last: int, row0: int
         if memory is not None:
             end = (stop * row_bytes // mmap.PAGESIZE) * mmap.PAGESIZE  # whole pages before row ``stop``
             if end > released:
-                memory.madvise(mmap.MADV_DONTNEED, released, end - released)
+                try:
+                    memory.madvise(mmap.MADV_DONTNEED, released, end - released)
+                except OSError:  # e.g. EINVAL on locked pages
+                    memory = None
                 released = end

@@ -136,9 +136,12 @@ class ScanQueue:
         switches, bounds = rule.switches_and_bounds()
         edge = rule.filter_enabled and rule.filter_mode == FilterMode.EDGE
         walk_arguments = (origins, ends, hit, offsets, boxes)
+        placed_in = self._window or grid.box  # the window its scans were placed against
 
         def apply(walked: Walked, switched: tuple[bool | int, ...] = switches) -> np.ndarray:
             box = grid.box  # as the growths queued before this batch left it
+            if box != placed_in:  # a growth before it failed: its cells would fall outside
+                raise RuntimeError(f"batch not applied: grid {box}, its scans placed in {placed_in}")
             layers = tuple(grid.layers[name].reshape(-1) for name in FLAT_LAYERS)
             return kernels.apply_scans(
                 *walked, boxes, origins, (box.x0, box.y0, box.x1 - box.x0), layers, rule.kernel, switched,

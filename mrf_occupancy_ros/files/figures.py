@@ -176,7 +176,7 @@ def overview(
         rows = slice(r0 + bands.start * block, min(r0 + bands.stop * block, r1))
         padded = np.full(((bands.stop - bands.start) * block, width * block), -1, dtype=values.dtype)
         padded[: rows.stop - rows.start, : c1 - c0] = values[rows, c0:c1]
-        reduced[bands] = padded.reshape(-1, block, width, block).max(axis=(1, 3))
+        reduced[bands] = padded.reshape(bands.stop - bands.start, block, width, block).max(axis=(1, 3))
     corner = (origin[0] + c0 * resolution, origin[1] + r0 * resolution)
     return reduced, block * resolution, corner
 

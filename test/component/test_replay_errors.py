@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.writer import BagWriter
 
 NS = 1_000_000_000
@@ -64,6 +65,8 @@ def test_a_bag_whose_every_pose_is_broken_maps_nothing_and_says_why(tmp_path: Pa
                 angle_min=-1.5, angle_increment=3.0 / 89, range_min=0.1, range_max=10.0,
             )  # fmt: skip
     out = tmp_path / "out"
+    out.mkdir()
+    (out / "maps.mcap").write_bytes(b"the maps of an earlier run")
     result = replay(bag, out)
     assert result.returncode == 2
     *_, line = result.stderr.strip().splitlines()
@@ -72,3 +75,6 @@ def test_a_bag_whose_every_pose_is_broken_maps_nothing_and_says_why(tmp_path: Pa
     assert not (out / "map_raw.pgm").exists()  # no 0 x 0 map that map_server cannot load
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scans_integrated"] == 0 and summary["poses_rejected"] == {"bad_pose": 20}
+    assert summary["timeline_messages"] == 0  # and maps.mcap says so: no earlier run's maps
+    with BagReader(out / "maps.mcap") as reader:
+        assert list(reader.messages()) == []

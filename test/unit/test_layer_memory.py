@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import errno
+import mmap
 import subprocess
 import sys
 import textwrap
@@ -42,6 +44,25 @@ def test_moved_rows_equal_a_plain_copy_and_the_old_pages_read_zero_after(monkeyp
     target = np.zeros((60, 40), dtype=np.float32)
     layer_memory.move_rows(plain, target, 0, 50, 5, slice(0, 40))
     assert np.array_equal(plain, kept) and np.array_equal(target[5:55], kept)  # not released
+
+
+class RefusingMap(mmap.mmap):
+    """An anonymous map whose every madvise fails as on a kernel without transparent huge
+    pages, or on memory locked by mlockall (EINVAL)."""
+
+    def madvise(self, *arguments: int) -> None:
+        raise OSError(errno.EINVAL, "Invalid argument")
+
+
+def test_refused_advice_leaves_plain_copies(monkeypatch):
+    monkeypatch.setattr(mmap, "mmap", RefusingMap)
+    monkeypatch.setattr(layer_memory, "BLOCK_BYTES", 1 << 16)
+    old = layer_memory.zeroed((1500, 1100), np.float32)  # no huge pages: still made
+    assert isinstance(layer_memory._mapping(old), RefusingMap)
+    old[:] = 2.0
+    new = layer_memory.zeroed((1600, 1100), np.float32)
+    layer_memory.move_rows(old, new, 0, 1500, 50, slice(0, 1100))
+    assert (new[50:1550] == 2.0).all() and not new[:50].any() and (old == 2.0).all()
 
 
 def test_growing_a_grid_keeps_its_cells_in_place():

@@ -14,6 +14,7 @@ from test_compiled import CONFIGS
 
 from mrf_occupancy_ros.core import compiled, engine, scan_queue
 from mrf_occupancy_ros.core.config import FilterConfig
+from mrf_occupancy_ros.core.grid import GrowingGrid
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
 from mrf_occupancy_ros.core.scan import LaserScan, Pose2D
@@ -147,6 +148,35 @@ def test_the_grid_grows_between_batches_as_it_grows_scan_by_scan(monkeypatch, sp
     assert sum(got == Reason.MAP_TOO_LARGE for _, got in outcomes) > 5  # the walk leaves max_cells
     assert queued_growths >= 3
     assert_same_maps(queued, reference)
+
+
+def test_a_failed_growth_stops_the_batches_after_it(monkeypatch):
+    """Growths that fail on the applier (here: no memory for the new layers) leave the
+    grid as it was: no batch placed in the window they were to make runs on layers its
+    cells fall outside of, and the first growth's error is raised when the maps are read."""
+    monkeypatch.setattr(scan_queue, "BATCH_SCANS", 5)
+    events: list[str] = []
+    grow_to, apply_scans = GrowingGrid.grow_to, compiled.apply_scans
+
+    def failing_growth(grid, target):
+        events.append("growth")
+        if events.count("growth") >= 2:
+            raise MemoryError("no room for the grown layers")
+        grow_to(grid, target)
+
+    def counted(*arguments):
+        events.append("batch")
+        return apply_scans(*arguments)
+
+    monkeypatch.setattr(GrowingGrid, "grow_to", failing_growth)
+    monkeypatch.setattr(compiled, "apply_scans", counted)
+    queued = OnlineMapper(replace(CONFIGS["paper3"], grow_chunk=16))
+    for k, (scan, pose) in enumerate(hokuyo_like(30, 40)):
+        queued.queue_scan(scan, Pose2D(2.0 * k, 1.0 * k, pose.yaw))
+    with pytest.raises(MemoryError, match="no room"):
+        queued.flush()
+    failed = [i for i, event in enumerate(events) if event == "growth"][1]
+    assert "batch" not in events[failed:] and events.count("growth") > 3  # scans kept coming
 
 
 def test_one_core_integrates_each_batch_in_the_callers_thread(monkeypatch):
