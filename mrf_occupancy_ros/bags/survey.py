@@ -22,8 +22,9 @@ import numpy as np
 
 from ..errors import Rejected
 from ..ingest.frame_tree import FrameTree, Rigid
-from ..ingest.messages import POSE_TYPES, TransformSample, frame_id, transform_from_msg
+from ..ingest.messages import POSE_TYPES, TransformSample, frame_id, transform_sample
 from .reader import BagReader
+from .tf_wire import WireTransform
 from .typestore import LASER_SCAN, NS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPES
 
 SAMPLED = 50
@@ -75,7 +76,7 @@ class EdgeSurvey:
         value = sample.value
         if self.first is None:
             self.first = value
-        elif self.constant:
+        elif self.constant and value != self.first:  # most republished fixed joints are equal
             a = self.first
             pairs = zip(a.translation + a.rotation, value.translation + value.rotation, strict=True)
             self.constant = max(abs(x - y) for x, y in pairs) <= CONSTANT_TOLERANCE
@@ -135,7 +136,9 @@ def survey_bag(path: Path) -> BagSurvey:
         edges: dict[str, EdgeSurvey] = {}
         for topic, log_ns, raw in reader.raw_messages([*scan_topics, *pose_topics, *tf_topics]):
             if topic in tf_topics:
-                _add_transforms(edges, reader.decode(raw, topics[topic]), log_ns, topic == TF_STATIC_TOPIC)
+                _add_transforms(
+                    edges, reader.transforms(raw, topics[topic]), log_ns, topic == TF_STATIC_TOPIC
+                )
                 continue
             stamps[topic].append(reader.stamp_ns(raw))
             if len(samples[topic]) < SAMPLED:
@@ -157,10 +160,12 @@ def survey_bag(path: Path) -> BagSurvey:
         )
 
 
-def _add_transforms(edges: dict[str, EdgeSurvey], message: object, log_ns: int, static: bool) -> None:
-    for transform in message.transforms:  # type: ignore[attr-defined]
+def _add_transforms(
+    edges: dict[str, EdgeSurvey], transforms: list[WireTransform], log_ns: int, static: bool
+) -> None:
+    for transform in transforms:
         try:
-            sample = transform_from_msg(transform, static)
+            sample = transform_sample(*transform, static)
         except Rejected:
             continue  # the mapping pass counts it
         edge = edges.get(sample.child)

@@ -121,18 +121,27 @@ def frame_id(msg: Any) -> str:
 
 def transform_from_msg(transform: Any, static: bool = False) -> TransformSample:
     """A geometry_msgs/TransformStamped; a zero stamp is accepted only for a static one."""
-    parent, child = frame_id(transform), str(transform.child_frame_id).lstrip("/")
+    t, q = transform.transform.translation, transform.transform.rotation
+    stamp = transform.header.stamp
+    return transform_sample(
+        str(transform.header.frame_id), str(transform.child_frame_id), int(stamp.sec), int(stamp.nanosec),
+        (float(t.x), float(t.y), float(t.z), float(q.x), float(q.y), float(q.z), float(q.w)), static,
+    )  # fmt: skip
+
+
+def transform_sample(
+    parent: str, child: str, sec: int, nanosec: int, values: tuple[float, ...], static: bool = False
+) -> TransformSample:
+    """transform_from_msg of a TransformStamped's fields: its frames (a leading '/' is
+    dropped), stamp, and translation (x, y, z) then rotation (x, y, z, w)."""
+    parent, child = parent.lstrip("/"), child.lstrip("/")
     if not parent or not child:
         raise PoseRejected(Reason.BAD_TRANSFORM, f"frames '{parent}' -> '{child}' are not both named")
-    stamp = transform.header.stamp
-    if not static and stamp.sec == 0 and stamp.nanosec == 0:
+    if not static and sec == 0 and nanosec == 0:
         raise PoseRejected(Reason.ZERO_STAMP, f"transform {parent} -> {child} has a zero stamp")
-    t, q = transform.transform.translation, transform.transform.rotation
-    translation = (float(t.x), float(t.y), float(t.z))
-    rotation = (float(q.x), float(q.y), float(q.z), float(q.w))
+    translation, rotation = values[:3], values[3:]
     norm = math.sqrt(sum(v * v for v in rotation)) if all(map(math.isfinite, rotation)) else math.nan
     if not all(map(math.isfinite, translation)) or not norm > 1e-9:
         raise PoseRejected(Reason.BAD_TRANSFORM, f"transform {parent} -> {child} is not a rigid transform")
     unit = (rotation[0] / norm, rotation[1] / norm, rotation[2] / norm, rotation[3] / norm)
-    stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-    return TransformSample(parent, child, stamp_ns, Rigid(translation, unit))
+    return TransformSample(parent, child, sec * 1_000_000_000 + nanosec, Rigid(translation, unit))
