@@ -23,7 +23,7 @@ from ..errors import ReplayError
 from ..evaluation.metrics import ScanView, align, map_metrics, visibility
 from ..evaluation.truth import World
 from ..files.figures import save, side_by_side
-from ..files.map_io import write_map_pair
+from ..files.map_io import row_chunks, write_map_pair
 from ..files.params import Value
 
 if TYPE_CHECKING:
@@ -133,9 +133,14 @@ def map_summary(maps: FinalMaps) -> dict[str, Any]:
         "cells": rows * cols,
         "resolution": maps.resolution,
         "origin": [round(maps.origin[0], 9), round(maps.origin[1], 9)],
-        "known_cells_raw": int(np.count_nonzero(maps.raw_values >= 0)),
-        "known_cells_filtered": int(np.count_nonzero(maps.filtered_values >= 0)),
+        "known_cells_raw": known_cells(maps.raw_values),
+        "known_cells_filtered": known_cells(maps.filtered_values),
     }
+
+
+def known_cells(values: np.ndarray) -> int:
+    """Cells with a value (>= 0), counted a part of the map at a time."""
+    return sum(int(np.count_nonzero(values[rows] >= 0)) for rows in row_chunks(values.shape))
 
 
 def counts(counters: list[Counter[str]]) -> dict[str, int]:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .map_io import occupancy_to_pixels
+from .map_io import occupancy_to_pixels, row_chunks
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -35,9 +35,6 @@ PATH_COLOUR = "#e8001c"
 """The robot's path: a red that no grey level of a map is."""
 MARGIN_CELLS = 2
 """Cells shown around the known part of the maps."""
-CHUNK_CELLS = 1 << 24
-"""Cells of a map read at a time while finding its known part or shrinking it, so that a
-figure of a big map holds no full-size temporary array."""
 
 Limits = tuple[float, float, float, float]
 """x0, y0, x1, y1 (m, the map's frame): the part of a map drawn."""
@@ -58,7 +55,7 @@ def known_limits(
     cells, within the maps; the whole extent when nothing is known."""
     shape = maps[0].shape
     known_rows, known_cols = np.zeros(shape[0], dtype=bool), np.zeros(shape[1], dtype=bool)
-    for part in _row_chunks(shape):
+    for part in row_chunks(shape):
         for values in maps:
             known = values[part] >= 0
             known_rows[part] |= known.any(axis=1)
@@ -70,13 +67,6 @@ def known_limits(
     c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, shape[1])
     x0, y0 = float(origin[0]), float(origin[1])
     return x0 + c0 * resolution, y0 + r0 * resolution, x0 + c1 * resolution, y0 + r1 * resolution
-
-
-def _row_chunks(shape: tuple[int, ...]) -> list[slice]:
-    """Consecutive slices of the rows of an array of ``shape`` (rows, cols), each of about
-    CHUNK_CELLS cells (one row at least)."""
-    step = max(1, CHUNK_CELLS // max(shape[1], 1))
-    return [slice(start, min(start + step, shape[0])) for start in range(0, shape[0], step)]
 
 
 def scale_bar_length(width: float) -> float:
@@ -172,7 +162,7 @@ def overview(
     r1 = min(math.ceil((y1 - origin[1]) / resolution), rows)
     height, width = -(-(r1 - r0) // block), -(-(c1 - c0) // block)
     reduced = np.empty((height, width), dtype=values.dtype)
-    for bands in _row_chunks((height, width * block * block)):  # bands of block rows
+    for bands in row_chunks((height, width * block * block)):  # bands of block rows
         rows = slice(r0 + bands.start * block, min(r0 + bands.stop * block, r1))
         padded = np.full(((bands.stop - bands.start) * block, width * block), -1, dtype=values.dtype)
         padded[: rows.stop - rows.start, : c1 - c0] = values[rows, c0:c1]

@@ -9,7 +9,9 @@ thresholds; between them, scale maps get round(100 (p - free) / (occupied - free
 
 from __future__ import annotations
 
+import itertools
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +24,9 @@ from ..errors import MapFileError
 OCCUPIED_PIXEL, FREE_PIXEL, UNKNOWN_PIXEL = 0, 254, 205
 PIXEL_CHUNK = 1 << 20
 """Cells converted to pixels at a time (occupancy_to_pixels' scratch: 8 bytes each)."""
+CHUNK_CELLS = 1 << 24
+"""Cells of a map read at a time where a whole map is scanned (its known part or count,
+its overview in a figure): no temporary array of a big map's size."""
 UNKNOWN_PIXEL_FREE_THRESH = 0.196
 """Largest free_thresh written with a trinary image (ROS 1 map_saver's value): pixel 205
 means occupancy 1 - 205 / 255 = 0.196, so free_thresh 0.25 would load unknown as free."""
@@ -48,17 +53,34 @@ def occupancy_to_pixels(
     output): occupied above occupied_thresh, free below free_thresh, else unknown. int8
     values (what the maps hold) go through a table of their 256 pixels: one pass.
     """
+    pixels = np.empty(np.shape(values), dtype=np.uint8)
+    for rows, part in pixel_chunks(values, mode, occupied_thresh, free_thresh):
+        pixels[rows] = part
+    return pixels
+
+
+def row_chunks(shape: tuple[int, ...], cells: int | None = None) -> list[slice]:
+    """Consecutive slices of the rows of an array of ``shape`` (rows, cols), each of about
+    ``cells`` cells (CHUNK_CELLS if None; one row at least)."""
+    step = max(1, (CHUNK_CELLS if cells is None else cells) // max(shape[1], 1))
+    return [slice(start, min(start + step, shape[0])) for start in range(0, shape[0], step)]
+
+
+def pixel_chunks(
+    values: np.ndarray, mode: str = "trinary", occupied_thresh: float = 0.65, free_thresh: float = 0.25
+) -> Iterator[tuple[slice, np.ndarray]]:
+    """occupancy_to_pixels a chunk of image rows at a time: (the rows, their pixels). int8
+    (rows, cols) values go through the table of the 256 values' pixels, PIXEL_CHUNK cells
+    at a time; other values in one chunk."""
     if mode not in ("trinary", "scale"):
         raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
     if values.dtype != np.int8 or values.ndim != 2:
-        return np.ascontiguousarray(_pixels(values, mode, occupied_thresh, free_thresh)[::-1])
+        yield slice(None), _pixels(values, mode, occupied_thresh, free_thresh)[::-1]
+        return
     table = np.roll(_pixels(np.arange(-128, 128, dtype=np.int8), mode, occupied_thresh, free_thresh), -128)
-    pixels = np.empty(values.shape, dtype=np.uint8)
     flipped = values[::-1].view(np.uint8)
-    step = max(1, PIXEL_CHUNK // max(values.shape[1], 1))  # rows at a time: take's indices are int64
-    for row in range(0, values.shape[0], step):
-        np.take(table, flipped[row : row + step], out=pixels[row : row + step])
-    return pixels
+    for rows in row_chunks(values.shape, PIXEL_CHUNK):  # take's indices are int64: 8 bytes a cell of scratch
+        yield rows, np.take(table, flipped[rows])
 
 
 def _pixels(values: np.ndarray, mode: str, occupied_thresh: float, free_thresh: float) -> np.ndarray:
@@ -115,7 +137,9 @@ def write_map(
     validate_thresholds(occupied_thresh, free_thresh)
     yaml_path = Path(yaml_path).with_suffix(".yaml")
     image_path = yaml_path.with_suffix(".pgm")
-    pixels = occupancy_to_pixels(values, mode, occupied_thresh, free_thresh)
+    values = np.asarray(values)
+    chunks = pixel_chunks(values, mode, occupied_thresh, free_thresh)
+    first = next(chunks, None)  # a bad mode raises here, before any file is made
     note = ""
     if mode == "trinary" and free_thresh > UNKNOWN_PIXEL_FREE_THRESH:
         note = (
@@ -124,9 +148,10 @@ def write_map(
             "would load the unknown cells as free. Occupied and free pixels are unchanged.\n"
         )
         free_thresh = UNKNOWN_PIXEL_FREE_THRESH
-    with image_path.open("wb") as image:  # the pixels' own buffer: no copy of a large map
-        image.write(f"P5\n{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode("ascii"))
-        image.write(pixels.data)
+    with image_path.open("wb") as image:  # the pixels' own buffers: no copy of a large map
+        image.write(f"P5\n{values.shape[1]} {values.shape[0]}\n255\n".encode("ascii"))
+        for _, part in itertools.chain([first] if first else [], chunks):
+            image.write(np.ascontiguousarray(part).data)
     metadata = {
         "image": image_path.name,
         "mode": mode,

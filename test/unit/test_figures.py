@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mrf_occupancy_ros.bags.outputs import FinalMaps, maps_figure, write_map_files
-from mrf_occupancy_ros.files import figures
+from mrf_occupancy_ros.files import figures, map_io
 from mrf_occupancy_ros.files.figures import (
     DPI,
     known_limits,
@@ -138,7 +138,7 @@ def test_the_known_part_and_the_overview_are_the_same_read_in_chunks_of_rows(mon
     )
     whole = figures.known_limits([values], RESOLUTION, ORIGIN)
     reduced, cell, corner = figures.overview(values, RESOLUTION, ORIGIN, whole, 4)
-    monkeypatch.setattr(figures, "CHUNK_CELLS", 500)  # 3 rows, and one band of 4 rows, at a time
+    monkeypatch.setattr(map_io, "CHUNK_CELLS", 500)  # 3 rows, and one band of 4 rows, at a time
     assert figures.known_limits([values], RESOLUTION, ORIGIN) == whole
     assert whole == pytest.approx((-1.0 + 0.9, 2.0 + 3.8, -1.0 + 15.2, 2.0 + 18.2))
     chunked, chunked_cell, chunked_corner = figures.overview(values, RESOLUTION, ORIGIN, whole, 4)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
+from mrf_occupancy_ros.bags.outputs import known_cells
 from mrf_occupancy_ros.errors import MapFileError
 from mrf_occupancy_ros.files import map_io
 from mrf_occupancy_ros.files.map_io import (
@@ -123,6 +124,21 @@ def test_pixels_of_a_map_larger_than_one_chunk_equal_those_of_the_whole(monkeypa
     monkeypatch.setattr(map_io, "PIXEL_CHUNK", 12)  # two rows a chunk, the last one short
     np.testing.assert_array_equal(occupancy_to_pixels(values, mode), whole)
     np.testing.assert_array_equal(whole, occupancy_to_pixels(values.astype(np.int16), mode))
+
+
+def test_a_map_written_a_chunk_of_rows_at_a_time_is_the_whole_maps_image(monkeypatch, tmp_path):
+    """write_map streams the image (no map-sized pixel array): the file is that of the
+    whole map's pixels; the known cells are counted a chunk at a time alike."""
+    values = RNG.integers(-128, 128, size=(23, 5), dtype=np.int16).astype(np.int8)
+    whole = occupancy_to_pixels(values)
+    monkeypatch.setattr(map_io, "PIXEL_CHUNK", 12)
+    monkeypatch.setattr(map_io, "CHUNK_CELLS", 7)
+    assert [len(range(23)[rows]) for rows in map_io.row_chunks(values.shape, 12)] == [2] * 11 + [1]
+    write_map(tmp_path / "map.yaml", values, 0.05, (0.0, 0.0))
+    np.testing.assert_array_equal(read_pgm(tmp_path / "map.pgm"), whole)
+    assert known_cells(values) == int(np.count_nonzero(values >= 0))
+    write_map(tmp_path / "empty.yaml", np.zeros((0, 4), dtype=np.int8), 0.05, (0.0, 0.0))
+    assert read_pgm(tmp_path / "empty.pgm").shape == (0, 4)
 
 
 def test_read_map_with_negate_and_a_commented_pgm(tmp_path):
