@@ -29,13 +29,13 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_typestore
 
 from ..errors import BagError
+from ..ingest.messages import TransformFields, transform_fields
 
 try:  # rosbags' zstd: the standard library's from Python 3.14, its backport before
     from compression.zstd import ZstdError
 except ImportError:
     from backports.zstd import ZstdError
 from . import tf_wire
-from .tf_wire import WireTransform
 from .typestore import ROS1_TF_MESSAGE, TF_MESSAGE, TYPESTORE
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
@@ -204,13 +204,13 @@ class BagReader:
         except _READ_ERRORS as error:
             raise BagError(f"cannot read a {msgtype} of {self.path}: {one_line(error)}") from None
 
-    def transforms(self, raw: bytes, msgtype: str) -> list[WireTransform]:
+    def transforms(self, raw: bytes, msgtype: str) -> list[TransformFields]:
         """The transforms of ``raw_messages`` bytes of a TFMessage, read from the bytes
         (tf_wire), or decoded if they do not parse there; raises BagError."""
         found = tf_wire.transforms(raw, self.is_rosbag2)
         if found is not None:
             return found
-        return [tf_wire.of_message(transform) for transform in self.decode(raw, msgtype).transforms]
+        return [transform_fields(transform) for transform in self.decode(raw, msgtype).transforms]
 
     def stamp_ns(self, raw: bytes) -> int:
         """The header stamp (ns) of ``raw_messages`` bytes of a message that starts with a

@@ -22,9 +22,8 @@ import numpy as np
 
 from ..errors import Rejected
 from ..ingest.frame_tree import FrameTree, Rigid
-from ..ingest.messages import POSE_TYPES, TransformSample, frame_id, transform_sample
+from ..ingest.messages import POSE_TYPES, TransformFields, TransformSample, frame_id, transform_sample
 from .reader import BagReader
-from .tf_wire import WireTransform
 from .typestore import LASER_SCAN, NS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPES
 
 SAMPLED = 50
@@ -161,7 +160,7 @@ def survey_bag(path: Path) -> BagSurvey:
 
 
 def _add_transforms(
-    edges: dict[str, EdgeSurvey], transforms: list[WireTransform], log_ns: int, static: bool
+    edges: dict[str, EdgeSurvey], transforms: list[TransformFields], log_ns: int, static: bool
 ) -> None:
     for transform in transforms:
         try:

@@ -14,19 +14,8 @@ gives None: the caller then decodes the message with rosbags.
 from __future__ import annotations
 
 import struct
-from typing import Any, NamedTuple
 
-
-class WireTransform(NamedTuple):
-    """One geometry_msgs/TransformStamped as stored: frames as written (a leading '/'
-    kept), the stamp, and translation (x, y, z) then rotation (x, y, z, w)."""
-
-    parent: str
-    child: str
-    sec: int
-    nanosec: int
-    values: tuple[float, ...]
-
+from ..ingest.messages import TransformFields
 
 _ROS1_COUNT, _ROS1_HEADER = struct.Struct("<I"), struct.Struct("<III")
 _ROS1_VALUES = struct.Struct("<7d")
@@ -36,7 +25,7 @@ _CDR = {
 }
 
 
-def transforms(raw: bytes, rosbag2: bool) -> list[WireTransform] | None:
+def transforms(raw: bytes, rosbag2: bool) -> list[TransformFields] | None:
     """The transforms of one TFMessage's bytes as a bag stores them (``rosbag2``: CDR, else
     ROS 1), or None if they are not a TFMessage this module reads."""
     try:
@@ -45,15 +34,7 @@ def transforms(raw: bytes, rosbag2: bool) -> list[WireTransform] | None:
         return None
 
 
-def of_message(transform: Any) -> WireTransform:
-    """The WireTransform of a decoded geometry_msgs/TransformStamped."""
-    stamp, move, turn = transform.header.stamp, transform.transform.translation, transform.transform.rotation
-    values = tuple(float(v) for v in (move.x, move.y, move.z, turn.x, turn.y, turn.z, turn.w))
-    frames = str(transform.header.frame_id), str(transform.child_frame_id)
-    return WireTransform(*frames, int(stamp.sec), int(stamp.nanosec), values)
-
-
-def _ros1(raw: bytes) -> list[WireTransform] | None:
+def _ros1(raw: bytes) -> list[TransformFields] | None:
     (count,) = _ROS1_COUNT.unpack_from(raw, 0)
     at, found = 4, []
     for _ in range(count):
@@ -66,12 +47,12 @@ def _ros1(raw: bytes) -> list[WireTransform] | None:
         at += 4
         child = raw[at : at + size].decode()
         at += size
-        found.append(WireTransform(parent, child, sec, nanosec, _ROS1_VALUES.unpack_from(raw, at)))
+        found.append(TransformFields(parent, child, sec, nanosec, _ROS1_VALUES.unpack_from(raw, at)))
         at += 56
     return found if at == len(raw) else None
 
 
-def _cdr(raw: bytes) -> list[WireTransform] | None:
+def _cdr(raw: bytes) -> list[TransformFields] | None:
     if len(raw) < 8 or raw[0] != 0 or raw[1] not in _CDR:
         return None
     uint32, stamp, values = _CDR[raw[1]]
@@ -91,6 +72,6 @@ def _cdr(raw: bytes) -> list[WireTransform] | None:
         parent, at = string(at + 8)
         child, at = string(at)
         at += -(at - 4) % 8
-        found.append(WireTransform(parent, child, sec, nanosec, values.unpack_from(raw, at)))
+        found.append(TransformFields(parent, child, sec, nanosec, values.unpack_from(raw, at)))
         at += 56
     return found if 0 <= len(raw) - at < 8 else None

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -119,21 +119,35 @@ def frame_id(msg: Any) -> str:
     return str(msg.header.frame_id).lstrip("/")
 
 
+class TransformFields(NamedTuple):
+    """The fields of one geometry_msgs/TransformStamped as sent: frames as written (a
+    leading '/' kept), the stamp, and translation (x, y, z) then rotation (x, y, z, w)."""
+
+    parent: str
+    child: str
+    sec: int
+    nanosec: int
+    values: tuple[float, ...]
+
+
+def transform_fields(transform: Any) -> TransformFields:
+    """The TransformFields of a geometry_msgs/TransformStamped message."""
+    stamp, move, turn = transform.header.stamp, transform.transform.translation, transform.transform.rotation
+    values = tuple(float(v) for v in (move.x, move.y, move.z, turn.x, turn.y, turn.z, turn.w))
+    frames = str(transform.header.frame_id), str(transform.child_frame_id)
+    return TransformFields(*frames, int(stamp.sec), int(stamp.nanosec), values)
+
+
 def transform_from_msg(transform: Any, static: bool = False) -> TransformSample:
     """A geometry_msgs/TransformStamped; a zero stamp is accepted only for a static one."""
-    t, q = transform.transform.translation, transform.transform.rotation
-    stamp = transform.header.stamp
-    return transform_sample(
-        str(transform.header.frame_id), str(transform.child_frame_id), int(stamp.sec), int(stamp.nanosec),
-        (float(t.x), float(t.y), float(t.z), float(q.x), float(q.y), float(q.z), float(q.w)), static,
-    )  # fmt: skip
+    return transform_sample(*transform_fields(transform), static)
 
 
 def transform_sample(
     parent: str, child: str, sec: int, nanosec: int, values: tuple[float, ...], static: bool = False
 ) -> TransformSample:
-    """transform_from_msg of a TransformStamped's fields: its frames (a leading '/' is
-    dropped), stamp, and translation (x, y, z) then rotation (x, y, z, w)."""
+    """transform_from_msg of a TransformStamped's fields (TransformFields; the leading '/'
+    of a frame is dropped)."""
     parent, child = parent.lstrip("/"), child.lstrip("/")
     if not parent or not child:
         raise PoseRejected(Reason.BAD_TRANSFORM, f"frames '{parent}' -> '{child}' are not both named")

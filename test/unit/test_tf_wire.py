@@ -15,6 +15,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from mrf_occupancy_ros.bags import tf_wire
 from mrf_occupancy_ros.bags.reader import BagReader
 from mrf_occupancy_ros.bags.typestore import TF_MESSAGE, TYPESTORE
+from mrf_occupancy_ros.ingest.messages import TransformFields, transform_fields
 
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
 ROS1.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_MESSAGE))
@@ -50,7 +51,7 @@ def message(store, found: list[tuple]) -> object:
     return types[TF_MESSAGE](transforms=made)
 
 
-def same(a: list[tf_wire.WireTransform], b: list[tf_wire.WireTransform]) -> bool:
+def same(a: list[TransformFields], b: list[TransformFields]) -> bool:
     """Equal, floats bit for bit (NaN included)."""
     bits = struct.Struct("<7d").pack
     return len(a) == len(b) and all(
@@ -63,7 +64,7 @@ def same(a: list[tf_wire.WireTransform], b: list[tf_wire.WireTransform]) -> bool
 def test_cdr_bytes_read_as_rosbags_decodes_them(found, little_endian):
     raw = bytes(TYPESTORE.serialize_cdr(message(TYPESTORE, found), TF_MESSAGE, little_endian=little_endian))
     decoded = TYPESTORE.deserialize_cdr(raw, TF_MESSAGE)
-    assert same(tf_wire.transforms(raw, rosbag2=True), [tf_wire.of_message(t) for t in decoded.transforms])
+    assert same(tf_wire.transforms(raw, rosbag2=True), [transform_fields(t) for t in decoded.transforms])
 
 
 @settings(max_examples=150, deadline=None)
@@ -71,7 +72,7 @@ def test_cdr_bytes_read_as_rosbags_decodes_them(found, little_endian):
 def test_ros1_bytes_read_as_rosbags_decodes_them(found):
     raw = bytes(ROS1.serialize_ros1(message(ROS1, found), TF_MESSAGE))
     decoded = ROS1.deserialize_ros1(raw, TF_MESSAGE)
-    assert same(tf_wire.transforms(raw, rosbag2=False), [tf_wire.of_message(t) for t in decoded.transforms])
+    assert same(tf_wire.transforms(raw, rosbag2=False), [transform_fields(t) for t in decoded.transforms])
 
 
 def test_bytes_that_are_not_a_tf_message_are_left_to_rosbags():
@@ -93,7 +94,7 @@ def test_every_tf_message_of_the_shared_robot_bags_reads_as_rosbags_decodes_it(n
             msgtype = reader.topics[topic]
             fast = tf_wire.transforms(raw, reader.is_rosbag2)
             assert fast is not None and same(
-                fast, [tf_wire.of_message(t) for t in reader.decode(raw, msgtype).transforms]
+                fast, [transform_fields(t) for t in reader.decode(raw, msgtype).transforms]
             )
             count += len(fast)
     assert count > 1000
