@@ -9,7 +9,6 @@ thresholds; between them, scale maps get round(100 (p - free) / (occupied - free
 
 from __future__ import annotations
 
-import itertools
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -66,14 +65,18 @@ def row_chunks(shape: tuple[int, ...], cells: int | None = None) -> list[slice]:
     return [slice(start, min(start + step, shape[0])) for start in range(0, shape[0], step)]
 
 
+def _check_mode(mode: str) -> None:
+    if mode not in ("trinary", "scale"):
+        raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
+
+
 def pixel_chunks(
     values: np.ndarray, mode: str = "trinary", occupied_thresh: float = 0.65, free_thresh: float = 0.25
 ) -> Iterator[tuple[slice, np.ndarray]]:
     """occupancy_to_pixels a chunk of image rows at a time: (the rows, their pixels). int8
     (rows, cols) values go through the table of the 256 values' pixels, PIXEL_CHUNK cells
     at a time; other values in one chunk."""
-    if mode not in ("trinary", "scale"):
-        raise ValueError(f"map mode must be 'trinary' or 'scale', got {mode!r}")
+    _check_mode(mode)
     if values.dtype != np.int8 or values.ndim != 2:
         yield slice(None), _pixels(values, mode, occupied_thresh, free_thresh)[::-1]
         return
@@ -137,20 +140,19 @@ def write_map(
     validate_thresholds(occupied_thresh, free_thresh)
     yaml_path = Path(yaml_path).with_suffix(".yaml")
     image_path = yaml_path.with_suffix(".pgm")
+    _check_mode(mode)  # before any file is made
     values = np.asarray(values)
-    chunks = pixel_chunks(values, mode, occupied_thresh, free_thresh)
-    first = next(chunks, None)  # a bad mode raises here, before any file is made
-    note = ""
+    note, loaded_free_thresh = "", free_thresh  # the pixels are classified by free_thresh
     if mode == "trinary" and free_thresh > UNKNOWN_PIXEL_FREE_THRESH:
         note = (
             f"# free_thresh is {UNKNOWN_PIXEL_FREE_THRESH}, not {free_thresh}: map_server reads the unknown "
             f"pixel 205 as occupancy 1 - 205/255 = {UNKNOWN_PIXEL_FREE_THRESH},\n# so a larger free_thresh "
             "would load the unknown cells as free. Occupied and free pixels are unchanged.\n"
         )
-        free_thresh = UNKNOWN_PIXEL_FREE_THRESH
+        loaded_free_thresh = UNKNOWN_PIXEL_FREE_THRESH
     with image_path.open("wb") as image:  # the pixels' own buffers: no copy of a large map
         image.write(f"P5\n{values.shape[1]} {values.shape[0]}\n255\n".encode("ascii"))
-        for _, part in itertools.chain([first] if first else [], chunks):
+        for _, part in pixel_chunks(values, mode, occupied_thresh, free_thresh):
             image.write(np.ascontiguousarray(part).data)
     metadata = {
         "image": image_path.name,
@@ -159,7 +161,7 @@ def write_map(
         "origin": [round(float(origin[0]), 9), round(float(origin[1]), 9), 0.0],
         "negate": 0,
         "occupied_thresh": float(occupied_thresh),
-        "free_thresh": float(free_thresh),
+        "free_thresh": float(loaded_free_thresh),
     }
     yaml_path.write_text(note + yaml.safe_dump(metadata, sort_keys=False, default_flow_style=None))
     return yaml_path
