@@ -2,11 +2,11 @@
 worker processes on this machine) and ``mrf_replay --scheduler ADDRESS`` (a running cluster).
 
 Each task maps one bag into a mapper of its own, exactly as the serial path does
-(bag_mapping.map_bag), and sends back that mapper's layers (raw, filtered, observed and
-filtered_known over its grid's box), the scan views and held-out scans, and the run's
-stats and path. The client rebuilds every bag's mapper from its layers (OnlineMapper.restore) and
-bag_mapping sums them in bag order with OnlineMapper.add, so the merged map equals the serial one
-bit for bit.
+(bag_mapping.map_bag), and sends back that mapper's layers (raw and filtered over its
+grid's box, their bits telling the known cells: core/known.py), the scan views and
+held-out scans, and the run's stats and path. The client rebuilds every bag's mapper from
+its layers (OnlineMapper.restore) and bag_mapping sums them in bag order with
+OnlineMapper.add, so the merged map equals the serial one bit for bit.
 
 The embedded cluster's scheduler, nannies and workers listen on 127.0.0.1 only (ports
 chosen by the system), its dashboard is off, and its workers are fresh spawned processes
@@ -41,8 +41,9 @@ from ..ingest.pipeline import PipelineStats
 from .mapping import BagRun, TrackedMapper, _map_bag_alone
 from .plan import BagPlan
 
-LAYERS = ("raw", "filtered", "observed", "filtered_known")
-"""The mapper layers a task sends back (the OccupancyGrid values are recomputed from them)."""
+LAYERS = ("raw", "filtered")
+"""The mapper layers a task sends back (the known cells and the OccupancyGrid values are
+recomputed from them)."""
 CONNECT_TIMEOUT = 5.0
 """Seconds to reach a running scheduler (--scheduler) before giving up."""
 WORKER_TIMEOUT = 30.0

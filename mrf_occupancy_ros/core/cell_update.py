@@ -5,16 +5,19 @@ For the cells c of a ScanCells with update D:
 
 1. L[c] += D[c] (with change detection, a cell whose last N observations all contradicted
    L forgets its past: L[c] = N * D[c]; with clamping, L[c] = clip(...); either way the
-   change actually made is what is filtered: ``changed_sum``), observed[c] = True,
+   change actually made is what is filtered: ``changed_sum``), c becomes observed,
    raw_values[c] refreshed;
 2. every cell t within the kernel radius of a scan cell gets F[t] += float32(S[t]) with
    S[t] = sum over taps (a, b) in C order of v_n[a, b] * D_applied[t + (a - r, b - r)]
-   in float64 (a correlation, like filtering.filter_update), filtered_known[t] = True and
+   in float64 (a correlation, like filtering.filter_update), t becomes filtered known and
    filtered_values[t] refreshed. So F += v_n (*) D touches only the scan's cells and their
    kernel neighbourhood, never the rest of the scan's bounding box.
 3. filtered_values shows the filter mode's log-odds G (filter_modes): F itself (linear)
    or a map that also depends on L near the cell, so its values are refreshed within
    filter_modes.value_radius of the scan's cells.
+
+Which cells are known (observed; filtered known) is told by the bits of L and F (known.py):
+every write of L or F here keeps a known cell's zero log-odds as -0.0.
 
 Two engines do exactly the same float operations in the same order per cell, so their
 maps are bit-identical: ``apply_cells_numpy`` (the reference) and compiled.apply_cells,
@@ -38,6 +41,7 @@ from .conversions import log_odds, occupancy_values
 from .filter_modes import GateThresholds, gate_thresholds, published_at, published_log_odds, value_radius
 from .filtering import dilate_known, filter_map, filter_update
 from .grid import CellBox, box_slices
+from .known import KnownCells, as_known, known, settled
 from .modes import FilterMode, OutputMode
 from .sensor_model import ScanCells, ScanUpdate
 
@@ -45,10 +49,6 @@ COMPILED_FILTER_MODES = frozenset({FilterMode.LINEAR, FilterMode.GATED, FilterMo
 """The filter modes the compiled kernels implement (the edge mode's values by
 compiled.edge_values); a rule of any other mode is applied by the numpy reference,
 whatever the engine."""
-FLAT_LAYERS = (
-    "raw", "observed", "raw_values", "filtered", "filtered_known", "filtered_values", "contradictions",
-)  # fmt: skip
-"""The layers compiled.apply_cells updates, in its argument order."""
 SETTLED_CHANGES = 2
 """A cell holds settled free space when its L is below this many changes' worth of misses
 (SETTLED_CHANGES * change_scans * l_free): free before the last change it may have seen."""
@@ -240,6 +240,16 @@ def near_hits(cells: ScanCells, which: np.ndarray) -> np.ndarray:
     return near
 
 
+def flat_layers(layers: Mapping[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+    """compiled.apply_cells' ``layers``: flat views of L, L's bits (uint32), the raw values,
+    F, F's bits, the filtered values and the contradiction counts."""
+    raw, filtered = _flat(layers["raw"]), _flat(layers["filtered"])
+    return (
+        raw, raw.view(np.uint32), _flat(layers["raw_values"]), filtered, filtered.view(np.uint32),
+        _flat(layers["filtered_values"]), _flat(layers["contradictions"]),
+    )  # fmt: skip
+
+
 def _flat(layer: np.ndarray) -> np.ndarray:
     """A row-major 1-D view of a grid layer (never a copy: updates must reach the layer)."""
     if not layer.flags.c_contiguous:
@@ -276,11 +286,10 @@ def apply_cells(
         grid_box.y0,
         grid_box.x1 - grid_box.x0,
     )
-    flat_layers = tuple(_flat(layers[name]) for name in FLAT_LAYERS)
     switches, bounds = rule.switches_and_bounds()
     origin = _NO_ORIGIN if cells.origin is None else np.asarray(cells.origin, dtype=np.float64)
     forgotten = kernels.apply_cells(
-        cells.index, cells.delta, geometry, flat_layers, rule.kernel, switches, bounds, origin
+        cells.index, cells.delta, geometry, flat_layers(layers), rule.kernel, switches, bounds, origin
     )
     trinary = rule.output_mode == OutputMode.TRINARY
     if not trinary:
@@ -308,8 +317,7 @@ def apply_cells_numpy(
     new, applied, forgotten = changed_sum(raw[flat], cells, counts, rule, in_front)
     if detect:
         contradictions[flat] = counts
-    raw[flat] = new
-    _flat(layers["observed"])[flat] = True
+    raw[flat] = as_known(new)
     _flat(layers["raw_values"])[flat] = rule.values(new)
     if not rule.filter_enabled:
         return forgotten
@@ -328,8 +336,8 @@ def apply_cells_numpy(
             reached[target] = True
     local = np.flatnonzero(reached)
     flat = grid_index(ScanCells(wide, local, _NO_DELTA), grid_box)
-    _flat(layers["filtered"])[flat] += sums[local].astype(np.float32)
-    _flat(layers["filtered_known"])[flat] = True
+    filtered = _flat(layers["filtered"])
+    filtered[flat] = as_known(filtered[flat] + sums[local].astype(np.float32))
     near = rule.value_radius
     targets = ScanCells(wide, local, _NO_DELTA) if near == radius else _within(cells, near)
     _refresh_filtered_values(layers, grid_box, targets, rule)
@@ -345,6 +353,7 @@ def apply_dense(
     rows, cols = box_slices(grid_box, update.box)
     raw = layers["raw"][rows, cols]
     seen = update.observed
+    observed = known(raw) | seen
     forgotten = 0
     if rule.change_scans:
         counts = layers["contradictions"][rows, cols][seen]
@@ -352,7 +361,7 @@ def apply_dense(
         in_front = in_front_of_structure(cells, layers["raw"], grid_box, rule.settled_free)
         new, applied_seen, forgotten = changed_sum(raw[seen], cells, counts, rule, in_front)
         layers["contradictions"][rows, cols][seen] = counts
-        raw[seen] = new
+        raw[seen] = as_known(new)
         applied = np.zeros_like(update.delta)
         applied[seen] = applied_seen
     else:  # changed_sum without detection, over the whole box (D = 0 where not observed)
@@ -360,11 +369,11 @@ def apply_dense(
         if rule.clamp is not None:
             new = np.where(seen, np.clip(new, rule.clamp[0], rule.clamp[1]), raw)
         applied = update.delta if rule.clamp is None else new - raw
-        raw[...] = new
-    layers["observed"][rows, cols] |= update.observed
+        raw[...] = settled(new, observed)  # a known zero that D = 0 made +0.0 is -0.0 again
     wide_rows, wide_cols = box_slices(grid_box, update.box.dilated(rule.radius))
-    layers["filtered"][wide_rows, wide_cols] += filter_update(applied, rule.kernel)
-    layers["filtered_known"][wide_rows, wide_cols] |= dilate_known(update.observed, rule.radius, pad=True)
+    filtered = layers["filtered"][wide_rows, wide_cols]
+    reached = known(filtered) | dilate_known(update.observed, rule.radius, pad=True)
+    filtered[...] = settled(filtered + filter_update(applied, rule.kernel), reached)
     refresh_values(layers, grid_box, update.box.dilated(rule.value_radius), rule)
     return forgotten
 
@@ -372,8 +381,8 @@ def apply_dense(
 def refilter(layers: Mapping[str, np.ndarray], grid_box: CellBox, rule: UpdateRule) -> None:
     """F = v_n (*) L and filtered known recomputed in one pass (after a change of kernel),
     then every value."""
-    layers["filtered"][...] = filter_map(layers["raw"], rule.kernel)
-    layers["filtered_known"][...] = dilate_known(layers["observed"], rule.radius, pad=False)
+    reached = dilate_known(known(layers["raw"]), rule.radius, pad=False)
+    layers["filtered"][...] = settled(filter_map(layers["raw"], rule.kernel), reached)
     refresh_values(layers, grid_box, grid_box, rule)
 
 
@@ -386,10 +395,9 @@ def add_layers(
     """Add another map's log-odds layers to these and unite its known cells (the grid must
     hold ``other_box``); the values are left to refresh_values."""
     rows, cols = box_slices(grid_box, other_box)
-    layers["raw"][rows, cols] += other["raw"]
-    layers["filtered"][rows, cols] += other["filtered"]
-    layers["observed"][rows, cols] |= other["observed"]
-    layers["filtered_known"][rows, cols] |= other["filtered_known"]
+    for name in ("raw", "filtered"):
+        here = layers[name][rows, cols]
+        here[...] = settled(here + other[name], known(here) | known(other[name]))
 
 
 def published_over(
@@ -409,7 +417,7 @@ def published_over(
         rule.filter_mode,
         layers["raw"][rows, cols],
         layers["filtered"][rows, cols],
-        layers["observed"][rows, cols],
+        known(layers["raw"][rows, cols]),
         rule.gate,
         kernel=rule.kernel,
     )
@@ -421,9 +429,10 @@ def refresh_values(
 ) -> None:
     """raw_values and filtered_values over ``box`` (within the grid) from the other layers."""
     rows, cols = box_slices(grid_box, box)
-    layers["raw_values"][rows, cols] = rule.values(layers["raw"][rows, cols], layers["observed"][rows, cols])
+    raw = layers["raw"][rows, cols]
+    layers["raw_values"][rows, cols] = rule.values(raw, known(raw))
     layers["filtered_values"][rows, cols] = rule.values(
-        published_over(layers, grid_box, box, rule), layers["filtered_known"][rows, cols]
+        published_over(layers, grid_box, box, rule), known(layers["filtered"][rows, cols])
     )
 
 
@@ -437,15 +446,16 @@ def _refresh_filtered_values(
     """filtered_values at the cells of ``targets`` (their delta unused) from the layers, the
     edge mode's by the compiled ``kernels`` when given."""
     flat = grid_index(targets, grid_box)
-    raw, filtered, observed = (_flat(layers[name]) for name in ("raw", "filtered", "observed"))
+    raw, filtered = _flat(layers["raw"]), _flat(layers["filtered"])
     width = grid_box.x1 - grid_box.x0
     if kernels is not None and rule.filter_mode == FilterMode.EDGE:
-        published = kernels.edge_values(flat, raw, filtered, observed, width, rule.kernel, tuple(rule.gate))
+        bits = raw.view(np.uint32)
+        published = kernels.edge_values(flat, raw, filtered, bits, width, rule.kernel, tuple(rule.gate))
     else:
         mode = rule.filter_mode
-        published = published_at(mode, flat, raw, filtered, observed, width, rule.gate, rule.kernel)
+        published = published_at(mode, flat, raw, filtered, KnownCells(raw), width, rule.gate, rule.kernel)
     # Beyond the kernel radius (the gate's margin when r = 0) a target may be unknown.
-    _flat(layers["filtered_values"])[flat] = rule.values(published, _flat(layers["filtered_known"])[flat])
+    _flat(layers["filtered_values"])[flat] = rule.values(published, known(filtered[flat]))
 
 
 def _within(cells: ScanCells, radius: int) -> ScanCells:

@@ -7,8 +7,8 @@
   ceil((first_x + k) * dist_y / dist_x - first_y)), so the cells are the same, ties at
   lattice corners included; sensor_model.rasterize is the numpy reference.
 - ``apply_cells``: L += D (with change detection and clamping, as cell_update.changed_sum),
-  the contradiction counts, observed, F += v_n (*) D, filtered known and
-  the trinary OccupancyGrid values, touching only the scan's cells and their kernel
+  the contradiction counts, F += v_n (*) D and the trinary OccupancyGrid values (a known
+  cell's zero log-odds stored as -0.0: known.py), touching only the scan's cells and their kernel
   neighbourhood. Every float operation is the one cell_update.apply_cells_numpy does, in
   the same order per cell (L in float32; v_n (*) D summed in float64, taps in C order,
   then added to F once in float32). With ``gated`` the filtered values show the gated
@@ -224,6 +224,12 @@ def _trinary(log_odds: np.float32, occupied_above: np.float32, free_below: np.fl
 
 
 @_jit_inline
+def _as_known(value: np.float32) -> np.float32:
+    """Log-odds as a known cell holds them: zero as -0.0 (known.as_known)."""
+    return value if value != 0 else np.float32(-0.0)
+
+
+@_jit_inline
 def _near_hit(hits: np.ndarray, cell: int, width: int, height: int, radius: int) -> bool:
     """Whether one of ``hits`` (ascending box indices) lies within ``radius`` (Chebyshev,
     inside the box) of box cell ``cell`` (cell_update.near_hits)."""
@@ -286,9 +292,10 @@ def apply_cells(
 
     The arguments as cell_update.UpdateRule and apply_cells pack them: ``geometry`` the
     scan box and the grid in cells (box_x0, box_y0, width, height, grid_x0, grid_y0,
-    grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.FLAT_LAYERS;
+    grid_width); ``layers`` flat (row-major) views of the grid's arrays, cell_update.flat_layers
+    (L and F also as uint32 bits: a cell is known where they are not 0);
     ``switches`` (filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells,
-    raw_enabled: False leaves L, observed and the raw values alone and filters D itself,
+    raw_enabled: False leaves L and the raw values alone and filters D itself,
     which is what is applied to L without clamping or change detection);
     ``bounds`` the float32 log-odds (clamp_min, clamp_max, occupied_above, free_below,
     confident_above, seen_free_below, kept_floor, settled_free); ``origin`` the laser's position in
@@ -300,7 +307,7 @@ def apply_cells(
     of the target columns within r of the row's cells. The target row's cells are the
     union of the slots' bitmaps, taken run by run."""
     box_x0, box_y0, width, height, grid_x0, grid_y0, grid_width = geometry
-    raw, observed, raw_values, filtered, filtered_known, filtered_values, contradictions = layers
+    raw, raw_bits, raw_values, filtered, _, filtered_values, contradictions = layers
     filter_enabled, clamp, trinary, gated, change_scans, near_hit_cells, raw_enabled = switches
     forgotten = 0
     hits = index[delta > 0] if change_scans > 0 else index[:0]  # ascending, as index
@@ -361,8 +368,7 @@ def apply_cells(
                         new = min(max(new, clamp_min), clamp_max)
                     if clamp or forget:
                         applied = new - old
-                    raw[cell] = new
-                    observed[cell] = True
+                    raw[cell] = _as_known(new)
                     if trinary:
                         raw_values[cell] = _trinary(new, occupied_above, free_below)
                 if not filter_enabled:
@@ -375,7 +381,6 @@ def apply_cells(
                     run_low = x
                     # Row y + r's targets are written r sweep steps on: have the lines on the way.
                     _prefetch(filtered, cell)
-                    _prefetch(filtered_known, cell)
                     _prefetch(filtered_values, cell)
                 run_high = x
             if run_low >= 0:
@@ -389,17 +394,17 @@ def apply_cells(
             start, stop = runs[k, 0], runs[k, 1]
             if size == 3:
                 _filter_run_3x3(
-                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
-                    occupied_above, free_below,
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_values, occupied_above,
+                    free_below,
                 )  # fmt: skip
             else:
                 _filter_run(
-                    ring, kernel, bases, start, stop, shift, filtered, filtered_known, filtered_values,
-                    occupied_above, free_below,
+                    ring, kernel, bases, start, stop, shift, filtered, filtered_values, occupied_above,
+                    free_below,
                 )  # fmt: skip
-            if trinary and gated:  # after the run's F: a gated value reads F, L and observed
+            if trinary and gated:  # after the run's F: a gated value reads F and L
                 _gate_run(
-                    start + shift, stop + shift, raw, observed, filtered, filtered_values, grid_width,
+                    start + shift, stop + shift, raw, raw_bits, filtered, filtered_values, grid_width,
                     occupied_above, free_below, confident_above, seen_free_below, kept_floor,
                 )  # fmt: skip
     return forgotten
@@ -407,20 +412,20 @@ def apply_cells(
 
 @_jit
 def _kept(
-    raw: np.ndarray, observed: np.ndarray, cell: int, grid_width: int,
+    raw: np.ndarray, raw_bits: np.ndarray, cell: int, grid_width: int,
     occupied_above: np.float32, confident_above: np.float32, seen_free_below: np.float32,
 ) -> bool:  # fmt: skip
     """Whether a cell the raw map calls occupied is kept by the gated mode (filter_modes):
     it or an 8-neighbour is confident, or a neighbour is raw-occupied and the cell continues
     a line: on one of the four lines through it (filter_modes.LINE_OFFSETS, written out for
-    numba's cache) neither neighbour is seen free."""
+    numba's cache) neither neighbour is seen free. ``raw_bits``: L's bits (0: unobserved)."""
     if raw[cell] > confident_above:
         return True
     supported = False
     for dy in range(-1, 2):
         for dx in range(-1, 2):
             neighbour = np.uint64(cell + dy * grid_width + dx)
-            if (dy or dx) and observed[neighbour] and raw[neighbour] > occupied_above:
+            if (dy or dx) and raw_bits[neighbour] != 0 and raw[neighbour] > occupied_above:
                 if raw[neighbour] > confident_above:
                     return True
                 supported = True
@@ -429,8 +434,8 @@ def _kept(
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
         step = dy * grid_width + dx
         ahead, behind = np.uint64(cell + step), np.uint64(cell - step)
-        if (not observed[ahead] or raw[ahead] >= seen_free_below) and (
-            not observed[behind] or raw[behind] >= seen_free_below
+        if (raw_bits[ahead] == 0 or raw[ahead] >= seen_free_below) and (
+            raw_bits[behind] == 0 or raw[behind] >= seen_free_below
         ):
             return True
     return False
@@ -492,22 +497,20 @@ def _mark_range(bits: np.ndarray, low: int, high: int) -> None:
 
 @_jit_inline
 def _store_target(
-    cell: int, total: float, filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
-    occupied_above: np.float32, free_below: np.float32,
+    cell: int, total: float, filtered: np.ndarray, filtered_values: np.ndarray, occupied_above: np.float32,
+    free_below: np.float32,
 ) -> None:  # fmt: skip
-    """F[cell] += float32(total); the cell becomes known and its value the trinary one of F
+    """F[cell] += float32(total), as a known cell holds it; its value the trinary one of F
     (which the gated mode and the scale output overwrite afterwards)."""
     value = filtered[cell] + np.float32(total)
-    filtered[cell] = value
-    filtered_known[cell] = True
+    filtered[cell] = _as_known(value)
     filtered_values[cell] = _trinary(value, occupied_above, free_below)
 
 
 @_jit
 def _filter_run_3x3(
     ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int, shift: int,
-    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
-    occupied_above: np.float32, free_below: np.float32,
+    filtered: np.ndarray, filtered_values: np.ndarray, occupied_above: np.float32, free_below: np.float32,
 ) -> None:  # fmt: skip
     """_filter_run for a 3 x 3 kernel, unrolled (the same operations in the same order),
     the 3 x 3 window of D slid along the row in registers."""
@@ -534,15 +537,14 @@ def _filter_run_3x3(
         total += k21 * c1
         total += k22 * c2
         cell = t + offset
-        _store_target(cell, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+        _store_target(cell, total, filtered, filtered_values, occupied_above, free_below)
         a0, a1, b0, b1, c0, c1 = a1, a2, b1, b2, c1, c2
 
 
 @_jit
 def _filter_run(
     ring: np.ndarray, kernel: np.ndarray, bases: np.ndarray, start: int, stop: int, shift: int,
-    filtered: np.ndarray, filtered_known: np.ndarray, filtered_values: np.ndarray,
-    occupied_above: np.float32, free_below: np.float32,
+    filtered: np.ndarray, filtered_values: np.ndarray, occupied_above: np.float32, free_below: np.float32,
 ) -> None:  # fmt: skip
     """F at the targets ``start`` to ``stop`` - 1 (column + r) of one row: the sum over
     taps (a, b) in C order of kernel[a, b] * ring[bases[a] + t + b], by _store_target."""
@@ -554,12 +556,12 @@ def _filter_run(
             for b in range(size):
                 total += kernel[a, b] * ring[offset + np.uint64(b)]
         cell = t + np.uint64(shift)
-        _store_target(cell, total, filtered, filtered_known, filtered_values, occupied_above, free_below)
+        _store_target(cell, total, filtered, filtered_values, occupied_above, free_below)
 
 
 @_jit
 def _gate_run(
-    first: int, stop: int, raw: np.ndarray, observed: np.ndarray, filtered: np.ndarray,
+    first: int, stop: int, raw: np.ndarray, raw_bits: np.ndarray, filtered: np.ndarray,
     filtered_values: np.ndarray, grid_width: int, occupied_above: np.float32, free_below: np.float32,
     confident_above: np.float32, seen_free_below: np.float32, kept_floor: np.float32,
 ) -> None:  # fmt: skip
@@ -568,9 +570,9 @@ def _gate_run(
     for cell in range(np.uint64(first), np.uint64(stop)):
         value = filtered[cell]
         if (
-            observed[cell]
+            raw_bits[cell] != 0
             and raw[cell] > occupied_above
-            and _kept(raw, observed, cell, grid_width, occupied_above, confident_above, seen_free_below)
+            and _kept(raw, raw_bits, cell, grid_width, occupied_above, confident_above, seen_free_below)
         ):
             value = max(value, kept_floor)
         filtered_values[cell] = _trinary(value, occupied_above, free_below)
@@ -585,14 +587,14 @@ def _near(cell: int, dy: int, dx: int, grid_width: int, last: int) -> np.uint64:
 
 @_jit
 def edge_values(
-    cells: np.ndarray, raw: np.ndarray, filtered: np.ndarray, observed: np.ndarray, grid_width: int,
+    cells: np.ndarray, raw: np.ndarray, filtered: np.ndarray, raw_bits: np.ndarray, grid_width: int,
     kernel: np.ndarray, bounds: tuple,
 ) -> np.ndarray:  # fmt: skip
     """G of the edge mode (filter_edge) at flat indices ``cells`` of the flat layers, with
     the float operations of filter_edge.edge_at in its order: max(F, t+) on the structure S,
     min(F, t-) beside S, else the kernel's float64 average (taps in C order) over the cell
     (if observed) and its observed neighbours the raw map does not call occupied, in float32.
-    ``bounds``: filter_modes.GateThresholds as a tuple.
+    ``bounds``: filter_modes.GateThresholds as a tuple; ``raw_bits``: L's bits (0: unobserved).
 
     S is a raw-occupied cell the gate keeps (_kept), or an unobserved cell that F calls
     occupied or that lies between two raw-occupied cells on a row, column or diagonal. It is
@@ -611,17 +613,17 @@ def edge_values(
                 continue
             dy, dx = (0, 0) if k == 0 else ((k - 1) // 3 - 1, (k - 1) % 3 - 1)
             at = _near(cell, dy, dx, grid_width, last)
-            if observed[at]:
+            if raw_bits[at] != 0:
                 found = raw[at] > occupied_above and _kept(
-                    raw, observed, int(at), grid_width, occupied_above, confident_above, seen_free_below
+                    raw, raw_bits, int(at), grid_width, occupied_above, confident_above, seen_free_below
                 )
             else:
                 found = filtered[at] > occupied_above
                 for ly, lx in ((0, 1), (1, 0), (1, 1), (1, -1)):
                     ahead = _near(int(at), ly, lx, grid_width, last)
                     behind = _near(int(at), -ly, -lx, grid_width, last)
-                    found |= (observed[ahead] and raw[ahead] > occupied_above) and (
-                        observed[behind] and raw[behind] > occupied_above
+                    found |= (raw_bits[ahead] != 0 and raw[ahead] > occupied_above) and (
+                        raw_bits[behind] != 0 and raw[behind] > occupied_above
                     )
             if k == 0:
                 in_structure = found
@@ -638,7 +640,7 @@ def edge_values(
             for a in range(size):
                 for b in range(size):
                     at = _near(cell, a - radius, b - radius, grid_width, last)
-                    if observed[at] and ((a == radius and b == radius) or raw[at] <= occupied_above):
+                    if raw_bits[at] != 0 and ((a == radius and b == radius) or raw[at] <= occupied_above):
                         total += kernel[a, b] * np.float64(raw[at])
                         weight += kernel[a, b]
             values[i] = np.float32(total / weight) if weight > 0.0 else np.float32(0.0)
@@ -751,7 +753,7 @@ def apply_scans(
     that forgot their past) per scan, (n, 2)."""
     grid_x0, grid_y0, grid_width = grid
     l_occ, l_free = deltas
-    raw, observed, _, filtered, filtered_known, filtered_values, _ = layers
+    raw, raw_bits, _, filtered, filtered_bits, filtered_values, _ = layers
     occupied_above, free_below = bounds[2], bounds[3]
     done = np.zeros((boxes.shape[0], 2), dtype=np.int64)
     for s in range(boxes.shape[0]):
@@ -780,10 +782,10 @@ def apply_scans(
     shift_x, shift_y = union_x0 - edge_radius - grid_x0, union_y0 - edge_radius - grid_y0
     for i in range(targets.size):
         targets[i] = (targets[i] // wide + shift_y) * grid_width + targets[i] % wide + shift_x
-    values = edge_values(targets, raw, filtered, observed, grid_width, kernel, edge_bounds)
+    values = edge_values(targets, raw, filtered, raw_bits, grid_width, kernel, edge_bounds)
     for i in range(targets.size):
         cell = np.uint64(targets[i])
-        known = filtered_known[cell]
+        known = filtered_bits[cell] != 0
         filtered_values[cell] = _trinary(values[i], occupied_above, free_below) if known else -1
     return done
 
@@ -794,20 +796,21 @@ def warm_up() -> None:
         return
     index, occupied = scan_cells(np.array([0.5, 0.5]), np.array([[2.5, 1.5]]), np.array([True]), 0, 0, 3, 2)
     layer32 = np.zeros(20, dtype=np.float32)
-    flags = np.zeros(20, dtype=np.bool_)
+    bits = layer32.view(np.uint32)
     values = np.full(20, -1, dtype=np.int8)
     delta = np.where(occupied, np.float32(1.0), np.float32(-1.0)).astype(np.float32)
     one = np.float32(1.0)
     kernel = np.full((3, 3), 0.1)
     counts = np.zeros(20, dtype=np.uint8)
-    layers = (layer32, flags, values, layer32.copy(), flags.copy(), values.copy(), counts)
+    filtered = layer32.copy()
+    layers = (layer32, bits, values, filtered, filtered.view(np.uint32), values.copy(), counts)
     bounds = (-one, one, one, -one, one, -one, one, -one)
     apply_cells(
         index, delta, (0, 0, 3, 2, -1, -1, 5), layers, kernel, (True, False, True, True, 1, 1, True), bounds,
         np.array([0.5, 0.5]),
     )  # fmt: skip
     dilated = dilated_cells(index, 3, 2, 1)
-    edge_values(dilated, layer32, layer32, flags, 5, kernel, (one, one, -one, one, one))
+    edge_values(dilated, layer32, layer32, bits, 5, kernel, (one, one, -one, one, one))
     ranges = np.array([1.0, math.inf])
     origin, ends, hit, box = beam_ends(
         ranges, np.ones(2), np.zeros(2), 0.5, 0.5, 1.0, 0.0, 5.0, 5.0, 1.0, 1e9

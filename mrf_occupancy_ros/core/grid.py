@@ -143,14 +143,21 @@ class GrowingGrid:
         old one, not the old layers beside the new. Of a zero layer only the rows from its
         first to its last non-zero one are copied: the rest of the new array stays
         untouched memory (a layer never written, as the counts of change detection when it
-        is off, costs nothing). The old arrays, and views of them, are invalid after it."""
+        is off, costs nothing). A layer of another fill gets it a block of rows at a time,
+        as they are copied. The old arrays, and views of them, are invalid after it."""
         rows, cols = box_slices(target, self.box)
         for name, spec in self._layer_specs.items():
-            new = _filled((target.y1 - target.y0, target.x1 - target.x0), spec)
-            if self.box.cells:
+            new = zeroed((target.y1 - target.y0, target.x1 - target.x0), spec.dtype)
+            if not self.box.cells:
+                if spec.fill != 0:
+                    new.fill(spec.fill)
+            else:
                 old = self.layers[name]
                 first, last = _written_rows(old, spec.fill)
-                move_rows(old, new, first, last, rows.start, cols)
+                move_rows(old, new, first, last, rows.start, cols, spec.fill)
+                if spec.fill != 0:  # the rows the copy did not write
+                    new[: rows.start + first] = spec.fill
+                    new[rows.start + last :] = spec.fill
             self.layers[name] = new
         self.box = target
 
@@ -172,13 +179,3 @@ def _written_rows(layer: np.ndarray, fill: float | int | bool) -> tuple[int, int
     last = next(stop for stop in range(rows, first, -block) if data[max(first, stop - block) : stop].any())
     tail = data[max(first, last - block) : last].any(axis=1)
     return first, last - int(np.argmax(tail[::-1]))
-
-
-def _filled(shape: tuple[int, int], spec: Layer) -> np.ndarray:
-    """A new layer of ``spec``'s fill (layer_memory.zeroed); a zero fill is left to the
-    operating system (pages are zeroed when first touched, so the unknown part of a large
-    map costs nothing until it is written)."""
-    layer = zeroed(shape, spec.dtype)
-    if spec.fill != 0:
-        layer.fill(spec.fill)
-    return layer

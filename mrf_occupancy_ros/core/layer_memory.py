@@ -51,18 +51,25 @@ def _mapping(array: np.ndarray) -> mmap.mmap | None:
     return base if isinstance(base, mmap.mmap) and len(base) == array.nbytes else None
 
 
-def move_rows(old: np.ndarray, new: np.ndarray, first: int, last: int, row0: int, cols: slice) -> None:
+def move_rows(
+    old: np.ndarray, new: np.ndarray, first: int, last: int, row0: int, cols: slice, fill: float | int = 0
+) -> None:
     """``new[row0 + r, cols] = old[r]`` for the rows r in [first, last), in blocks, and
     release the pages of ``old`` up to each block's end as it is copied (when ``old`` came
     from zeroed): afterwards ``old`` reads as zeros there and must not be used again. If
     the system refuses a release, the rest is copied without releasing: every row is
-    still copied from pages not yet released."""
+    still copied from pages not yet released. A non-zero ``fill`` is written to the
+    block's new rows outside ``cols`` as it is copied (a filled layer is then written a
+    block at a time, not filled whole beside the old one)."""
     memory = _mapping(old)
     row_bytes = old.shape[1] * old.itemsize
     block = max(1, BLOCK_BYTES // max(1, row_bytes))
     released = 0
     for start in range(first, last, block):
         stop = min(last, start + block)
+        if fill != 0:
+            new[row0 + start : row0 + stop, : cols.start] = fill
+            new[row0 + start : row0 + stop, cols.stop :] = fill
         new[row0 + start : row0 + stop, cols] = old[start:stop]
         if memory is not None:
             end = (stop * row_bytes // mmap.PAGESIZE) * mmap.PAGESIZE  # whole pages before row ``stop``

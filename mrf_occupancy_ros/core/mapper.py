@@ -9,7 +9,8 @@ at all times. Kernels
 larger than 7 x 7 (the exact kernel) are applied to the scan's box by FFT instead.
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
-within the kernel's support. OccupancyGrid values of both maps are kept in int8 layers,
+within the kernel's support, told by the bits of L and F (known.py: a known cell's zero
+log-odds are -0.0), so no layer holds flags. OccupancyGrid values of both maps are kept in int8 layers,
 refreshed only where a scan changed them, so publishing is a copy. The filtered values
 show the filter mode's log-odds (filter_modes): F (``linear``), the ``gated`` map, which
 keeps confident raw obstacles and structures that F would erode, or the ``edge`` map (the
@@ -45,6 +46,7 @@ from .cell_update import (
 from .config import FilterConfig, MapperConfig, OutputConfig
 from .filtering import DIRECT_MAX_TAPS
 from .grid import CellBox, GrowingGrid, Layer
+from .known import known, settled
 from .modes import Engine
 from .scan import LaserScan, Pose2D, validate_pose, validate_scan
 from .scan_queue import ScanQueue, batchable
@@ -53,8 +55,6 @@ from .sensor_model import ScanCells, ScanUpdate, beam_ends, scan_cells
 LAYERS = {
     "raw": Layer(np.float32, 0.0),  # L, log-odds
     "filtered": Layer(np.float32, 0.0),  # F = v_n (*) L, log-odds
-    "observed": Layer(np.bool_, False),  # raw known
-    "filtered_known": Layer(np.bool_, False),
     "raw_values": Layer(np.int8, -1),  # OccupancyGrid values of L
     "filtered_values": Layer(np.int8, -1),  # OccupancyGrid values of F
     "contradictions": Layer(np.uint8, 0),  # consecutive updates against L (change detection)
@@ -137,11 +137,13 @@ class OnlineMapper:
 
     @property
     def observed(self) -> np.ndarray:
-        return self.grid["observed"]
+        """Whether each cell was observed (a new bool array: known.known of L)."""
+        return known(self.grid["raw"])
 
     @property
     def filtered_known(self) -> np.ndarray:
-        return self.grid["filtered_known"]
+        """Whether each cell has an observed cell within the kernel's support (a new array)."""
+        return known(self.grid["filtered"])
 
     @property
     def raw_values(self) -> np.ndarray:
@@ -307,9 +309,10 @@ class OnlineMapper:
         self.revision += 1
 
     def restore(self, box: CellBox, layers: dict[str, np.ndarray]) -> None:
-        """Replace the map by saved layers (state.py): ``raw``, ``filtered``, ``observed``
-        and ``filtered_known`` over ``box`` (global cell indices), each shaped (rows, cols)
-        of the box, and ``contradictions`` if saved (else every count 0); the OccupancyGrid
+        """Replace the map by saved layers (state.py): ``raw`` and ``filtered`` over ``box``
+        (global cell indices), each shaped (rows, cols) of the box, with ``observed`` and
+        ``filtered_known`` (bool) if saved (else the layers' bits say which cells are known:
+        known.py), and ``contradictions`` if saved (else every count 0); the OccupancyGrid
         values are recomputed from them. The mapper takes the
         arrays over (copied only if of another dtype or not C-contiguous).
 
@@ -321,20 +324,24 @@ class OnlineMapper:
             raise MapCapacityError(
                 f"the saved map has {box.cells} cells (max_cells is {self.config.max_cells})"
             )
-        names = ("raw", "filtered", "observed", "filtered_known")
+        names = ("raw", "filtered")
         if any(name not in layers or np.shape(layers[name]) != shape for name in names):
             raise ValueError(f"need the layers {', '.join(names)}, each shaped {shape}")
-        if "contradictions" in layers and np.shape(layers["contradictions"]) != shape:
-            raise ValueError(f"the contradictions layer must be shaped {shape}")
-        names = (*names, "contradictions") if "contradictions" in layers else names
-        previous = (self.grid.box, self.grid.layers)
-        self.grid.box = box
-        self.grid.layers = {
+        for name in ("observed", "filtered_known", "contradictions"):
+            if name in layers and np.shape(layers[name]) != shape:
+                raise ValueError(f"the {name} layer must be shaped {shape}")
+        restored = {
             name: np.ascontiguousarray(layers[name], dtype=spec.dtype)
-            if name in names
+            if name in layers
             else np.full(shape, spec.fill, dtype=spec.dtype)
             for name, spec in LAYERS.items()
         }
+        for name, flags in (("raw", "observed"), ("filtered", "filtered_known")):
+            if flags in layers:  # the flags win over the bits of an older writer
+                restored[name][...] = settled(restored[name], np.asarray(layers[flags], dtype=bool))
+        previous = (self.grid.box, self.grid.layers)
+        self.grid.box = box
+        self.grid.layers = restored
         observed_box = self._observed_box()
         try:  # a mode that reads beyond the kernel (edge) needs its margin around the cells
             if observed_box is not None and self.margin > self.radius:

@@ -31,7 +31,7 @@ from types import ModuleType
 import numpy as np
 
 from . import engine
-from .cell_update import FLAT_LAYERS, UpdateRule
+from .cell_update import UpdateRule, flat_layers
 from .grid import CellBox, GrowingGrid
 from .modes import FilterMode, OutputMode
 from .sensor_model import BeamEnds, SensorModel
@@ -142,7 +142,7 @@ class ScanQueue:
             box = grid.box  # as the growths queued before this batch left it
             if box != placed_in:  # a growth before it failed: its cells would fall outside
                 raise RuntimeError(f"batch not applied: grid {box}, its scans placed in {placed_in}")
-            layers = tuple(grid.layers[name].reshape(-1) for name in FLAT_LAYERS)
+            layers = flat_layers(grid.layers)
             return kernels.apply_scans(
                 *walked, boxes, origins, (box.x0, box.y0, box.x1 - box.x0), layers, rule.kernel, switched,
                 bounds, (np.float32(model.l_occ), np.float32(model.l_free)), rule.value_radius if edge else 0,

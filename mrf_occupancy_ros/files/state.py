@@ -46,7 +46,7 @@ import numpy as np
 
 from ..core.config import FilterConfig, MapperConfig
 from ..core.grid import CellBox
-from ..core.mapper import LAYERS, OnlineMapper
+from ..core.mapper import OnlineMapper
 from ..errors import MapCapacityError, StateError
 
 MAGIC = b"\x89MRFSTATE\r\n\x1a"
@@ -56,7 +56,13 @@ FORMAT_VERSION = 2
 PREFIX = struct.Struct("<II")  # format version, header length
 DIGEST_SIZE = hashlib.sha256().digest_size
 MAX_HEADER_BYTES = 1 << 20
-STATE_LAYERS = ("raw", "filtered", "observed", "filtered_known", "contradictions")
+STATE_TYPES = {
+    "raw": np.float32, "filtered": np.float32, "observed": np.bool_, "filtered_known": np.bool_,
+    "contradictions": np.uint8,
+}  # fmt: skip
+"""The layers saved, in file order, and each one's type (little-endian in the file); the
+value layers are recomputed."""
+STATE_LAYERS = tuple(STATE_TYPES)
 VERSION_LAYERS = {1: STATE_LAYERS[:4], FORMAT_VERSION: STATE_LAYERS}
 """The layers a file of each readable format version holds, in file order."""
 FILTER_KEYS = {
@@ -67,7 +73,6 @@ FILTER_KEYS = {
     "filter_mode": "filter_mode",
 }
 """The header's filter keys -> FilterConfig fields."""
-"""The layers saved, in file order; the value layers are recomputed."""
 PARTIAL_SUFFIX = ".partial"
 
 
@@ -105,7 +110,7 @@ def filter_header(filter_config: FilterConfig) -> dict[str, Any]:
 
 
 def _dtype(name: str) -> np.dtype:
-    return np.dtype(LAYERS[name].dtype).newbyteorder("<")
+    return np.dtype(STATE_TYPES[name]).newbyteorder("<")
 
 
 # -- writing --------------------------------------------------------------------------
@@ -129,7 +134,7 @@ def save_state(path: str | Path, mapper: OnlineMapper) -> Path:
             with os.fdopen(descriptor, "wb") as stream:
                 digest = hashlib.sha256()
                 chunks = [MAGIC, PREFIX.pack(FORMAT_VERSION, len(header_bytes)), header_bytes]
-                chunks += [_flat_bytes(mapper.grid[name], _dtype(name)) for name in STATE_LAYERS]
+                chunks += [_flat_bytes(_saved_layer(mapper, name), _dtype(name)) for name in STATE_LAYERS]
                 for chunk in chunks:
                     digest.update(chunk)
                     stream.write(chunk)
@@ -145,6 +150,12 @@ def save_state(path: str | Path, mapper: OnlineMapper) -> Path:
     except OSError as error:
         raise StateError(f"cannot write state {path}: {error.strerror or error}") from None
     return path
+
+
+def _saved_layer(mapper: OnlineMapper, name: str) -> np.ndarray:
+    """A layer as the file holds it: the known flags as the mapper tells them from L and F
+    (core/known.py), the other layers as the mapper holds them."""
+    return getattr(mapper, name) if name in ("observed", "filtered_known") else mapper.grid[name]
 
 
 def _flat_bytes(array: np.ndarray, dtype: np.dtype) -> np.ndarray:

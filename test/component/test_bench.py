@@ -51,8 +51,8 @@ def test_map_size_and_memory(workload):
     result = bench_core.map_size(workload, repeats=1, engine=Engine.NUMBA)
     assert result["large_map_cells"] == [8000, 8000]  # 400 m at 0.05 m
     assert result["small_map_cells"] == [832, 832]  # 40 m plus the kernel radius, in 16-cell chunks
-    assert result["bytes_per_cell"] == pytest.approx(13.0, abs=0.01)
-    assert sum(result["layer_bytes_per_cell"].values()) == 13
+    assert result["bytes_per_cell"] == pytest.approx(11.0, abs=0.01)  # known cells: no layer (core/known.py)
+    assert sum(result["layer_bytes_per_cell"].values()) == 11
 
 
 def test_publishing_builds_4000_by_4000_maps(workload):
@@ -152,7 +152,7 @@ def test_the_command_writes_json_markdown_and_figures(tmp_path, capsys):
     )
     table = (out / "bench.md").read_text()
     assert (
-        table.startswith("| item | measured | target |") and "5. bytes per map cell | 13.00 | <= 12" in table
+        table.startswith("| item | measured | target |") and "5. bytes per map cell | 11.00 | <= 12" in table
     )
     svg = ElementTree.parse(out / "bench.svg").getroot()
     assert svg.tag.endswith("svg") and (out / "bench.png").read_bytes().startswith(b"\x89PNG")
@@ -263,7 +263,7 @@ def test_the_user_path_item_replays_a_bag_beside_the_c_reference(tmp_path):
     # over the item's 2008 scans).
     assert item["raw_class_agreement"] >= 0.99 and item["map_cells"] > 10_000_000  # 80 m beams
     assert item["ratio_to_reference"] > 0 and item["whole_run_to_mapping"] > 1.0
-    assert item["peak_bytes_per_cell"] > 13.0  # the layers at least
+    assert item["peak_bytes_per_cell"] > 10.0  # the layers written at least (L, F, both values)
     rows = user_path.table_rows({"campus": item})
     assert [row[0].split(" (")[0] for row in rows] == [
         "U. mrf_replay mapping_seconds / C reference",

@@ -225,9 +225,7 @@ def grid_array(msg: Any) -> np.ndarray:
 # -- the mapper node under test ------------------------------------------------------
 FAST = {"resolution": 0.1, "publish_period": 0.05, "diagnostics_period": 0.1}
 """Small maps, quick publications: the overrides every node of these tests starts with."""
-BYTES_PER_CELL = (
-    4 + 4 + 1 + 1 + 1 + 1 + 1
-)  # raw, filtered (float32), two known masks, two value layers, contradictions
+BYTES_PER_CELL = 4 + 4 + 1 + 1 + 1  # raw, filtered (float32), two value layers, contradictions
 
 Launcher = Callable[..., tuple[MrfMapperNode, Harness]]
 

@@ -46,7 +46,7 @@ GRID_NS = 50_000_000
 """Valid messages are stamped on a 50 ms grid; odd stamps are never on it."""
 BUFFER_SPAN = 30.0
 MAX_CELLS = 200_000
-BYTES_PER_CELL = 13
+BYTES_PER_CELL = 11
 SPECIALS = (math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-45, 1e-30, 1e9, 1e30, 3.4e38)
 
 

@@ -128,10 +128,11 @@ def test_the_compiled_edge_values_are_the_numpy_ones_bit_for_bit(size):
     mapper.set_engine(Engine.NUMPY)
     for scan, pose in hokuyo_like(11, 60, config.sensor.clear_on_no_return):
         mapper.insert_scan(scan, pose)
-    raw, filtered, observed = (mapper.grid[name].reshape(-1) for name in ("raw", "filtered", "observed"))
+    raw, filtered = (mapper.grid[name].reshape(-1) for name in ("raw", "filtered"))
+    observed = mapper.observed.reshape(-1)
     width, gate = mapper.grid["raw"].shape[1], mapper.rule.gate
     cells = np.arange(raw.size)
-    fast = compiled.edge_values(cells, raw, filtered, observed, width, mapper.kernel, tuple(gate))
+    fast = compiled.edge_values(cells, raw, filtered, raw.view(np.uint32), width, mapper.kernel, tuple(gate))
     reference = edge_at(cells, raw, filtered, observed, width, gate, mapper.kernel)
     assert fast.dtype == reference.dtype == np.float32
     assert fast.tobytes() == reference.tobytes()
@@ -148,7 +149,7 @@ def test_without_the_filter_only_the_raw_map_is_kept():
         raw_only.insert_scan(scan, pose)
     assert raw_only.grid.box == with_filter.grid.box
     for layer in ("raw", "observed", "raw_values"):
-        np.testing.assert_array_equal(raw_only.grid[layer], with_filter.grid[layer], err_msg=layer)
+        np.testing.assert_array_equal(getattr(raw_only, layer), getattr(with_filter, layer), err_msg=layer)
     assert not raw_only.filtered.any() and not raw_only.filtered_known.any()
     assert (raw_only.filtered_values == -1).all()
     raw_only.set_filter(FilterConfig(size=5))  # the kernel is stored, F stays empty

@@ -142,7 +142,7 @@ def test_a_state_restored_into_the_edge_mode_gets_its_margin_and_its_map():
     rows, cols = linear.grid.slices(tight)  # observed cells touch this box's border
     names = ("raw", "filtered", "observed", "filtered_known")
     edged = OnlineMapper(CONFIGS["trinary"])
-    edged.restore(tight, {name: linear.grid[name][rows, cols].copy() for name in names})
+    edged.restore(tight, {name: getattr(linear, name)[rows, cols].copy() for name in names})
     assert edged.grid.box.x0 <= tight.x0 - 2 and edged.grid.box.x1 >= tight.x1 + 2
     shown = published_log_odds(
         "edge", edged.raw, edged.filtered, edged.observed, edged.rule.gate, kernel=edged.kernel

@@ -65,7 +65,8 @@ def test_refused_advice_leaves_plain_copies(monkeypatch):
     assert (new[50:1550] == 2.0).all() and not new[:50].any() and (old == 2.0).all()
 
 
-def test_growing_a_grid_keeps_its_cells_in_place():
+def test_growing_a_grid_keeps_its_cells_in_place(monkeypatch):
+    monkeypatch.setattr(layer_memory, "BLOCK_BYTES", 1 << 16)  # many blocks, each filled as copied
     grid = GrowingGrid(0.05, {"raw": Layer(np.float32, 0.0), "values": Layer(np.int8, -1)}, 10**9)
     grid.ensure(CellBox(0, 0, 1500, 1200))
     grid["raw"][10:1100, 7:1400] = 1.5
@@ -76,34 +77,43 @@ def test_growing_a_grid_keeps_its_cells_in_place():
     rows, cols = grid.slices(old_box)
     for name, layer in grid.layers.items():
         assert np.array_equal(layer[rows, cols], before[name])
-    assert not grid["raw"].any(axis=1)[:64].any() and (grid["values"][:64] == -1).all()
+    assert not grid["raw"].any(axis=1)[:64].any()
+    outside = np.ones(grid.shape, dtype=bool)
+    outside[rows, cols] = False
+    assert (grid["values"][outside] == -1).all()  # every new cell of the filled layer
 
 
-def test_a_growth_holds_the_new_layer_and_one_block_not_both_layers():
+@pytest.mark.parametrize(
+    ("dtype", "fill", "side", "written"),
+    [("float32", 0.0, 10000, 10000 * 11000 * 4), ("int8", -1, 20000, 22000 * 22000)],
+    ids=["zero layer", "filled layer"],
+)
+def test_a_growth_holds_the_new_layer_and_one_block_not_both_layers(dtype, fill, side, written):
     """Peak resident memory of a growth of a 400 MB layer, measured in a fresh process:
-    without handing pages back it would hold the old layer beside the new one's copied
-    rows (400 + 440 MB); it holds the new rows and a few blocks (the new margins are zero
-    pages, untouched)."""
+    without handing pages back it would hold the old layer beside the new one (400 + 440
+    MB); it holds the new layer's written rows and a few blocks. A zero layer's new margins
+    are zero pages, untouched; a filled one (the value layers, -1) is filled a block at a
+    time as its rows are copied, not whole beside the old layer."""
     script = textwrap.dedent(
-        """
+        f"""
         import numpy as np
         from mrf_occupancy_ros.core.grid import CellBox, GrowingGrid, Layer
 
         def resident():
             fields = dict(line.split(":", 1) for line in open("/proc/self/status"))
-            return {key: int(fields[key].split()[0]) * 1024 for key in ("VmRSS", "VmHWM")}
+            return {{key: int(fields[key].split()[0]) * 1024 for key in ("VmRSS", "VmHWM")}}
 
-        grid = GrowingGrid(0.05, {"raw": Layer(np.float32, 0.0)}, 10**9, chunk=1)
-        grid.ensure(CellBox(0, 0, 10000, 10000))
-        grid["raw"][:] = 1.0
+        grid = GrowingGrid(0.05, {{"layer": Layer(np.{dtype}, {fill})}}, 10**9, chunk=1)
+        grid.ensure(CellBox(0, 0, {side}, {side}))
+        grid["layer"][:] = 1
         before = resident()["VmRSS"]
-        grid.grow_to(CellBox(-500, -500, 10500, 10500))
+        grid.grow_to(CellBox(-{side // 20}, -{side // 20}, {side + side // 20}, {side + side // 20}))
         after = resident()
         print(before, after["VmRSS"], after["VmHWM"])
         """
     )
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     before, after, peak = (int(word) for word in result.stdout.split())
-    copied, old_layer = 10000 * 11000 * 4, 10000 * 10000 * 4
-    assert after - before == pytest.approx(copied - old_layer, abs=20e6)
-    assert peak - before < (copied - old_layer) + 100e6  # not + old_layer (400 MB)
+    old_layer = side * side * np.dtype(dtype).itemsize
+    assert after - before == pytest.approx(written - old_layer, abs=20e6)
+    assert peak - before < (written - old_layer) + 100e6  # not + old_layer (400 MB)

@@ -122,8 +122,9 @@ def test_scan_order_does_not_change_the_maps_without_clamping():
     for layer in ("raw", "filtered"):
         a, b = aligned(forward, layer, box), aligned(mixed, layer, box)
         np.testing.assert_allclose(a, b, rtol=0, atol=tolerance(a), err_msg=layer)
-    for layer in ("observed", "filtered_known"):
-        np.testing.assert_array_equal(aligned(forward, layer, box), aligned(mixed, layer, box), err_msg=layer)
+    for layer in ("raw", "filtered"):  # the same cells known (their log-odds' bits: core/known.py)
+        a, b = aligned(forward, layer, box), aligned(mixed, layer, box)
+        np.testing.assert_array_equal((a != 0) | np.signbit(a), (b != 0) | np.signbit(b), err_msg=layer)
     for layer in ("raw_values", "filtered_values"):
         # A cell whose log-odds lies within float rounding of a threshold may flip.
         a, b = aligned(forward, layer, box), aligned(mixed, layer, box)
@@ -235,7 +236,7 @@ def test_filtered_known_is_an_observed_cell_within_the_kernel_support(size):
     box = mapper.grid.box
 
     def at(layer: str, x: int, y: int):
-        return mapper.grid[layer][y - box.y0, x - box.x0]
+        return getattr(mapper, layer)[y - box.y0, x - box.x0]
 
     assert at("observed", 10, 14) and not at("observed", 11, 14)
     for x, y, known in [

@@ -290,7 +290,6 @@ KILLED_SAVER = textwrap.dedent(
     while True:
         mapper.raw.fill(version)
         mapper.filtered.fill(-version)
-        mapper.observed.fill(version % 2 == 0)
         save_state(sys.argv[1], mapper)
         print(version, flush=True)
         version += 1
@@ -322,7 +321,7 @@ def test_sigkill_during_a_save_leaves_the_previous_file_whole(tmp_path: Path) ->
         version = int(loaded.raw[0, 0])
         assert version in (reported, reported + 1)
         assert (loaded.raw == version).all() and (loaded.filtered == -version).all()
-        assert (loaded.observed == (version % 2 == 0)).all()
+        assert (loaded.observed == (version != 0)).all()  # known: the bits of L (core/known.py)
     assert partial_left, "no kill landed during a save: the test did not test anything"
     save_state(path, loaded)
     assert [p.name for p in path.parent.iterdir()] == [path.name]
