@@ -1,11 +1,37 @@
 """ament_python package: installs the ament index marker, package.xml, config, launch and
-bags into share/mrf_occupancy_ros, and executables into lib/mrf_occupancy_ros."""
+bags into share/mrf_occupancy_ros, and executables into lib/mrf_occupancy_ros; ``install``
+(what `colcon build` runs) then compiles the numba kernels into the installed tree."""
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 PACKAGE = "mrf_occupancy_ros"
+WARM_UP = "from mrf_occupancy_ros.core import compiled; compiled.warm_up()"
+
+
+class InstallWithKernels(install):
+    """install, then load every numba kernel once from the installed package, which writes
+    numba's cache beside it (compiled.py's cache=True): the node's first start after
+    `colcon build` loads them in under a second, instead of compiling them for 20 s while
+    it maps with numpy. Without numba, or where compiling fails, the package is installed
+    all the same and the node compiles at its first start, as before."""
+
+    def run(self) -> None:
+        super().run()
+        library = os.path.abspath(self.install_lib)
+        path = os.pathsep.join(filter(None, [library, os.environ.get("PYTHONPATH")]))
+        result = subprocess.run(
+            [sys.executable, "-c", WARM_UP], cwd=library, env={**os.environ, "PYTHONPATH": path},
+            capture_output=True, text=True, check=False,
+        )  # fmt: skip
+        if result.returncode != 0:
+            last = (result.stderr.strip().splitlines() or ["no output"])[-1]
+            print(f"{PACKAGE}: numba kernels not compiled at install ({last}): the node compiles them")
 
 
 def share_tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -19,6 +45,7 @@ def share_tree(folder: str) -> list[tuple[str, list[str]]]:
 
 setup(
     name=PACKAGE,
+    cmdclass={"install": InstallWithKernels},
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[

@@ -155,6 +155,33 @@ def test_every_executable_is_installed(install: Path) -> None:
         assert os.access(executable, os.X_OK), name
 
 
+KERNEL_CACHE_PROBE = """
+import numba
+from mrf_occupancy_ros.core import compiled
+compiled.warm_up()
+kernels = [f for f in vars(compiled).values() if isinstance(f, numba.core.registry.CPUDispatcher)]
+print(compiled.__file__)
+print(sum(len(f.stats.cache_misses) for f in kernels), sum(sum(f.stats.cache_hits.values()) for f in kernels))
+"""
+
+
+def test_the_install_holds_the_compiled_kernels(install: Path) -> None:
+    """`colcon build` compiled the numba kernels into the installed tree (setup.py's
+    install): a fresh process of the install loads every kernel from numba's cache there
+    and compiles none, so the node maps compiled from its first scan."""
+    site = next((install / "lib").glob("python3*/site-packages"))
+    assert list((site / PACKAGE / "core" / "__pycache__").glob("compiled.*.nbi")), "no numba cache installed"
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    result = subprocess.run(
+        [sys.executable, "-c", KERNEL_CACHE_PROBE], env=env, cwd=site, capture_output=True, text=True,
+        timeout=120, check=True,
+    )  # fmt: skip
+    source, counts = result.stdout.split("\n")[:2]
+    misses, hits = map(int, counts.split())
+    assert Path(source).is_relative_to(site)  # the installed module, not the source tree's
+    assert (misses, hits > 0) == (0, True), result.stdout
+
+
 def test_ament_index_marker_package_xml_and_share_files(install: Path) -> None:
     assert (install / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
     share = install / "share" / PACKAGE
