@@ -313,8 +313,10 @@ class OnlineMapper:
         (global cell indices), each shaped (rows, cols) of the box, with ``observed`` and
         ``filtered_known`` (bool) if saved (else the layers' bits say which cells are known:
         known.py), and ``contradictions`` if saved (else every count 0); the OccupancyGrid
-        values are recomputed from them. The mapper takes the
-        arrays over (copied only if of another dtype or not C-contiguous).
+        values are recomputed from them; any other layer given is ignored. The mapper takes
+        ``raw``, ``filtered`` and ``contradictions`` over (copied only if of another dtype or
+        not C-contiguous; L and F are new arrays when flags are given, which then win over
+        the bits of an older writer).
 
         Raises ValueError (a layer missing or of another shape) or MapCapacityError,
         changing nothing.
@@ -330,15 +332,16 @@ class OnlineMapper:
         for name in ("observed", "filtered_known", "contradictions"):
             if name in layers and np.shape(layers[name]) != shape:
                 raise ValueError(f"the {name} layer must be shaped {shape}")
+        taken = {*names, "contradictions"} & layers.keys()
         restored = {
             name: np.ascontiguousarray(layers[name], dtype=spec.dtype)
-            if name in layers
+            if name in taken
             else np.full(shape, spec.fill, dtype=spec.dtype)
             for name, spec in LAYERS.items()
         }
         for name, flags in (("raw", "observed"), ("filtered", "filtered_known")):
-            if flags in layers:  # the flags win over the bits of an older writer
-                restored[name][...] = settled(restored[name], np.asarray(layers[flags], dtype=bool))
+            if flags in layers:
+                restored[name] = settled(restored[name], np.asarray(layers[flags], dtype=bool))
         previous = (self.grid.box, self.grid.layers)
         self.grid.box = box
         self.grid.layers = restored

@@ -7,7 +7,8 @@ import pytest
 import scipy.ndimage
 
 from mrf_occupancy_ros.core import engine
-from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig
+from mrf_occupancy_ros.core.config import FilterConfig, MapperConfig, OutputConfig
+from mrf_occupancy_ros.core.grid import CellBox
 from mrf_occupancy_ros.core.known import KnownCells, as_known, known, settled
 from mrf_occupancy_ros.core.mapper import OnlineMapper
 from mrf_occupancy_ros.core.modes import Engine
@@ -100,3 +101,25 @@ def test_the_helpers_tell_minus_zero_from_plus_zero():
     kept = settled(noisy, np.array([False, True, True]))
     assert kept.view(np.uint32)[0] == 0 and np.signbit(kept[1]) and kept[2] == 2.0
     np.testing.assert_array_equal(KnownCells(values)[np.array([3, 1, 1])], [False, True, True])
+
+
+def test_a_restore_takes_the_flags_over_the_bits_and_leaves_the_callers_arrays_alone():
+    """A state file's flags say which cells are known, whatever bits its L holds (a zero
+    saved as +0.0 by an older writer); the caller's arrays are read, never written, and a
+    layer restore does not take (a value layer) is ignored, whatever its shape."""
+    box = CellBox(0, 0, 4, 3)
+    raw = np.zeros((3, 4), dtype=np.float32)
+    raw[1, 2] = 1.5
+    observed = np.zeros((3, 4), dtype=bool)
+    observed[1, 1:3] = True  # (1, 1): known, L = +0.0
+    saved = {"raw": raw, "filtered": raw.copy(), "observed": observed, "filtered_known": observed.copy()}
+    for layer in saved.values():
+        layer.setflags(write=False)
+    mapper = OnlineMapper(MapperConfig(resolution=0.1, engine=Engine.NUMPY, output=OutputConfig("scale")))
+    mapper.restore(box, {**saved, "raw_values": np.zeros((1, 1), dtype=np.int8)})
+    assert mapper.grid.box == box
+    np.testing.assert_array_equal(mapper.observed, observed)
+    np.testing.assert_array_equal(mapper.filtered_known, observed)
+    assert np.signbit(mapper.raw[1, 1]) and mapper.raw[1, 2] == 1.5 and not np.signbit(raw[1, 1])
+    assert mapper.raw_values[1, 1] == 50 and mapper.raw_values[1, 2] == 82  # p = 0.5: known
+    assert (mapper.raw_values[~observed] == -1).all()
