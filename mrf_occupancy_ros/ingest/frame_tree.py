@@ -10,7 +10,10 @@ through their common ancestor. Each dynamic edge on the path is evaluated at t a
 does: interpolated between the samples around t (translation linearly, rotation by
 slerp), or, outside its samples, the nearest sample if it is within ``tolerance`` seconds.
 The result is a 3-D rigid transform; ``planar`` projects it onto the map plane. Stamps are
-float seconds, translations metres, rotations unit quaternions (x, y, z, w).
+float seconds, translations metres, rotations unit quaternions (x, y, z, w). The path
+between two frames is found once and kept until an edge is made or re-parented: a bag's
+/tf adds tens of thousands of samples to the same few edges, and each may be followed by a
+lookup.
 """
 
 from __future__ import annotations
@@ -139,6 +142,7 @@ class FrameTree:
         self.span = span
         self.capacity = capacity
         self._edges: dict[str, _Edge] = {}  # by child frame
+        self._paths: dict[tuple[str, str], list[tuple[str, bool]] | None] = {}  # _path_edges, kept
 
     def __len__(self) -> int:
         """Transforms held, over all edges."""
@@ -169,16 +173,18 @@ class FrameTree:
         """Add a transform of ``child`` in ``parent``; False (nothing changed) if it would
         close a loop. A child given a new parent, or switching between static and dynamic,
         starts a new edge."""
-        if parent == child or child in self._ancestors(parent):
-            return False
         edge = self._edges.get(child)
         if edge is None or edge.parent != parent or edge.static != static:
+            if parent == child or child in self._ancestors(parent):
+                return False
             edge = self._edges[child] = _Edge(parent, static, self.span, self.capacity)
+            self._paths.clear()
         edge.add(stamp, value)
         return True
 
     def clear(self) -> None:
         self._edges.clear()
+        self._paths.clear()
 
     def root(self, frame: str) -> str:
         """The topmost ancestor of ``frame`` (the frame itself if it has no parent)."""
@@ -220,12 +226,17 @@ class FrameTree:
         return chain
 
     def _path_edges(self, fixed: str, frame: str) -> list[tuple[str, bool]] | None:
-        """(child frame of each edge, traversed child-to-parent) from ``fixed`` to ``frame``."""
+        """(child frame of each edge, traversed child-to-parent) from ``fixed`` to ``frame``,
+        kept until the tree's shape changes (set_transform)."""
+        key = (fixed, frame)
+        if key in self._paths:
+            return self._paths[key]
         frames = self.chain(fixed, frame)
-        if frames is None:
-            return None
-        edges = []
-        for a, b in pairwise(frames):
-            edge = self._edges.get(b)
-            edges.append((b, False) if edge is not None and edge.parent == a else (a, True))
+        edges = None
+        if frames is not None:
+            edges = []
+            for a, b in pairwise(frames):
+                edge = self._edges.get(b)
+                edges.append((b, False) if edge is not None and edge.parent == a else (a, True))
+        self._paths[key] = edges
         return edges

@@ -108,6 +108,25 @@ def test_loops_are_refused_and_a_new_parent_starts_a_new_edge():
     assert close(tree.lookup("world", "odom", 123.0, 0.0), about_z(0.0, 5.0))
 
 
+def test_a_path_kept_from_a_lookup_follows_every_change_of_the_tree():
+    """Paths are kept between lookups: a new edge, a re-parented frame and clear() must
+    each give the lookups the tree as it is now, never a path found before."""
+    tree = FrameTree()
+    tree.set_transform("odom", "base", 0.0, about_z(0.0, x=1.0), static=True)
+    assert tree.lookup("map", "base", 0.0, 0.1) == Reason.NOT_CONNECTED  # kept: not connected
+    assert not tree.covers("map", "base", 0.0)
+    tree.set_transform("map", "odom", 0.0, about_z(0.0, x=10.0), static=True)
+    assert close(tree.lookup("map", "base", 0.0, 0.1), about_z(0.0, x=11.0))
+    assert tree.covers("map", "base", 5.0)
+    tree.set_transform("map", "base", 0.0, about_z(0.0, x=3.0), static=True)  # base re-parented
+    assert close(tree.lookup("map", "base", 0.0, 0.1), about_z(0.0, x=3.0))
+    assert close(tree.lookup("odom", "base", 0.0, 0.1), about_z(0.0, x=-7.0))  # odom <- map -> base
+    tree.set_transform("map", "base", 0.0, about_z(0.0, x=3.0), static=False)  # static to dynamic
+    assert not tree.covers("map", "base", 5.0) and tree.covers("map", "base", 0.0)
+    tree.clear()
+    assert tree.lookup("map", "base", 0.0, 0.1) == Reason.NOT_CONNECTED
+
+
 def test_an_edge_keeps_its_span_and_restarts_when_its_clock_jumps_back():
     tree = FrameTree(span=2.0, capacity=100)
     for k in range(50):
