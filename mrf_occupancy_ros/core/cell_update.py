@@ -353,7 +353,6 @@ def apply_dense(
     rows, cols = box_slices(grid_box, update.box)
     raw = layers["raw"][rows, cols]
     seen = update.observed
-    observed = known(raw) | seen
     forgotten = 0
     if rule.change_scans:
         counts = layers["contradictions"][rows, cols][seen]
@@ -369,7 +368,7 @@ def apply_dense(
         if rule.clamp is not None:
             new = np.where(seen, np.clip(new, rule.clamp[0], rule.clamp[1]), raw)
         applied = update.delta if rule.clamp is None else new - raw
-        raw[...] = settled(new, observed)  # a known zero that D = 0 made +0.0 is -0.0 again
+        raw[...] = settled(new, known(raw) | seen)  # a known zero that D = 0 made +0.0: -0.0 again
     wide_rows, wide_cols = box_slices(grid_box, update.box.dilated(rule.radius))
     filtered = layers["filtered"][wide_rows, wide_cols]
     reached = known(filtered) | dilate_known(update.observed, rule.radius, pad=True)

@@ -10,8 +10,8 @@ larger than 7 x 7 (the exact kernel) are applied to the scan's box by FFT instea
 
 Known cells: raw known = observed by at least one scan; filtered known = an observed cell
 within the kernel's support, told by the bits of L and F (known.py: a known cell's zero
-log-odds are -0.0), so no layer holds flags. OccupancyGrid values of both maps are kept in int8 layers,
-refreshed only where a scan changed them, so publishing is a copy. The filtered values
+log-odds are -0.0), so no layer holds flags. OccupancyGrid values of both maps are kept
+in int8 layers, refreshed only where a scan changed them, so publishing is a copy. The filtered values
 show the filter mode's log-odds (filter_modes): F (``linear``), the ``gated`` map, which
 keeps confident raw obstacles and structures that F would erode, or the ``edge`` map (the
 filter with its cliques cut at structures' edges); they are refreshed within ``margin``

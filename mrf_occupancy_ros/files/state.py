@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import itertools
 import json
 import os
 import secrets
@@ -133,9 +134,9 @@ def save_state(path: str | Path, mapper: OnlineMapper) -> Path:
         try:
             with os.fdopen(descriptor, "wb") as stream:
                 digest = hashlib.sha256()
-                chunks = [MAGIC, PREFIX.pack(FORMAT_VERSION, len(header_bytes)), header_bytes]
-                chunks += [_flat_bytes(_saved_layer(mapper, name), _dtype(name)) for name in STATE_LAYERS]
-                for chunk in chunks:
+                head = [MAGIC, PREFIX.pack(FORMAT_VERSION, len(header_bytes)), header_bytes]
+                layers = (_flat_bytes(_saved_layer(mapper, name), _dtype(name)) for name in STATE_LAYERS)
+                for chunk in itertools.chain(head, layers):  # a known mask made only when written
                     digest.update(chunk)
                     stream.write(chunk)
                 stream.write(digest.digest())
